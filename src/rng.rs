@@ -10,8 +10,10 @@
 //! `u64`, the fast CPU path) and [`mulhi_limbs`] (16-bit limbs, exactly what
 //! the shader does). Both give the same integers, so the CPU and the GPU draw
 //! bit-identical Philox outputs and bit-identical uniforms; the normals go
-//! through `ln`, `sqrt`, `cos` and `sin`, whose last bits differ between
-//! implementations, so they agree only to a few ulp.
+//! through our own straight-line `ln`, `sin` and `cos` polynomials
+//! ([`ln_positive`], [`cos_sin_turn`], written once here and once in WGSL)
+//! and `sqrt`, so the two paths do the same operations; they agree to a few
+//! ulp (a GPU may fuse a multiply and an add, and its division is 2.5 ulp).
 //!
 //! Layout of a draw:
 //! - key = [`philox_key`]`(seed, filter)`: one key per (run seed, filter
@@ -156,25 +158,124 @@ pub fn u32_to_unit_f32(x: u32) -> f32 {
     ((x >> 9) as f32 + 0.5) * TWO_POW_M23
 }
 
+/// `ln(2)` split for the exponent term of [`ln_positive`]: the high part
+/// has 12 trailing zero bits, so `e * LN2_HI` is exact for `|e| < 2^12`
+/// (fdlibm's `logf` constants).
+const LN2_HI: f32 = 0.693_138_1; // 0x3f317180
+/// The low part of `ln(2)`: `LN2_HI + LN2_LO = ln 2` to 7e-13.
+const LN2_LO: f32 = 9.058_001e-6; // 0x3717f7d1
+
+/// Natural logarithm of a positive normal f32 in straight-line f32
+/// arithmetic (no table, no branch), the twin of `ln_positive` in
+/// `shaders/shared/rng.wgsl`:
+///
+/// ```text
+/// x = m 2^e, m in [1, 2)          (bit fields of x)
+/// m > sqrt 2: m = m / 2, e = e + 1  (m in [1/sqrt 2, sqrt 2))
+/// s = (m - 1) / (m + 1)             (|s| < 0.1716; m - 1 is exact)
+/// ln m = 2 s (1 + s^2/3 + s^4/5 + s^6/7 + s^8/9)   (atanh series)
+/// ln x = e LN2_HI + (e LN2_LO + ln m)
+/// ```
+///
+/// The series' first omitted term is below `2 |s|^11 / 11 < 7e-10`, so the
+/// error is a few f32 ulps (the rounding of the steps). Zero, negative,
+/// subnormal and non-finite inputs are outside the domain (the uniforms of
+/// [`u32_to_unit_f32`] are never there).
+#[inline(always)]
+pub fn ln_positive(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let e0 = ((bits >> 23) & 0xff) as i32 - 127;
+    let m0 = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
+    let big = m0 > std::f32::consts::SQRT_2;
+    let m = if big { 0.5 * m0 } else { m0 };
+    let e = if big { e0 + 1 } else { e0 };
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let poly = 1.0 + s2 * (0.333_333_34 + s2 * (0.2 + s2 * (0.142_857_15 + s2 * 0.111_111_11)));
+    let ef = e as f32;
+    ef * LN2_HI + (ef * LN2_LO + 2.0 * s * poly)
+}
+
+/// `(cos(2 pi u), sin(2 pi u))` for `u` in `[0, 1]` in straight-line f32
+/// arithmetic, the twin of `cos_sin_turn` in `shaders/shared/rng.wgsl`.
+///
+/// The reduction is exact: `t = 4 u` (exact), quadrant `k = floor(t + 1/2)`,
+/// `f = t - k` in `[-1/2, 1/2]` (exact, Sterbenz), `r = f pi/2` in
+/// `[-pi/4, pi/4]`; then Taylor polynomials of `sin r` to `r^9` and `cos r`
+/// to `r^10` (first omitted terms below 2e-9 and 2e-10), rotated by `k`
+/// quarter turns. Error: a few f32 ulps.
+#[inline(always)]
+pub fn cos_sin_turn(u: f32) -> (f32, f32) {
+    let t = 4.0 * u;
+    let k = (t + 0.5) as u32;
+    let f = t - k as f32;
+    let r = f * std::f32::consts::FRAC_PI_2;
+    let r2 = r * r;
+    let sin_r = r
+        * (1.0
+            + r2 * (-0.166_666_67
+                + r2 * (0.008_333_334 + r2 * (-0.000_198_412_7 + r2 * 2.755_731_9e-6))));
+    let cos_r = 1.0
+        + r2 * (-0.5
+            + r2 * (0.041_666_668
+                + r2 * (-0.001_388_888_9 + r2 * (2.480_158_8e-5 + r2 * -2.755_732e-7))));
+    let q = k & 3;
+    let (c, s) = if q & 1 == 1 {
+        (sin_r, cos_r)
+    } else {
+        (cos_r, sin_r)
+    };
+    let c = if q == 1 || q == 2 { -c } else { c };
+    let s = if q >= 2 { -s } else { s };
+    (c, s)
+}
+
 /// Two independent standard normals from two uniforms in (0, 1) by the
 /// Box-Muller transform (Box & Muller 1958), in this f32 order, which the
 /// WGSL twin mirrors:
 ///
 /// ```text
-/// r     = sqrt(-2 * ln(u1))
-/// theta = PI * (2 * u2 - 1)          // in (-pi, pi)
-/// (z0, z1) = (r * cos(theta), r * sin(theta))
+/// r          = sqrt(-2 ln(u1))        // ln by ln_positive
+/// (c, s)     = cos_sin_turn(u2)       // angle 2 pi u2
+/// (z0, z1)   = (r c, r s)
 /// ```
 ///
-/// The angle is taken in (-pi, pi) rather than (0, 2 pi) (same distribution:
-/// the angle is uniform on a full turn either way) because WGSL only bounds
-/// the error of `sin`/`cos` on [-pi, pi]. For u1 from [`u32_to_unit_f32`],
+/// `ln`, `cos` and `sin` are our own polynomials ([`ln_positive`],
+/// [`cos_sin_turn`]), written once here and once in WGSL, not the platform's
+/// libm or the GPU's built-ins: the CPU path vectorises them over particles,
+/// and both paths do the same operations. For u1 from [`u32_to_unit_f32`],
 /// `r <= sqrt(48 ln 2) = 5.77`, so |z| < 5.8 and both are always finite.
-#[inline]
+#[inline(always)]
 pub fn box_muller(u1: f32, u2: f32) -> (f32, f32) {
-    let r = (-2.0 * u1.ln()).sqrt();
-    let theta = std::f32::consts::PI * (2.0 * u2 - 1.0);
-    (r * theta.cos(), r * theta.sin())
+    let r = (-2.0 * ln_positive(u1)).sqrt();
+    let (c, s) = cos_sin_turn(u2);
+    (r * c, r * s)
+}
+
+/// [`philox4x32_10`] on `L` counters at once, word-major (`ctr[w][l]` is
+/// word `w` of lane `l`): the same rounds, written so the compiler
+/// vectorises them over the lanes. Lane `l` equals
+/// `philox4x32_10([ctr[0][l], .., ctr[3][l]], key)`.
+#[inline(always)]
+pub fn philox4x32_10_lanes<const L: usize>(ctr: [[u32; L]; 4], key: [u32; 2]) -> [[u32; L]; 4] {
+    let mut c = ctr;
+    let mut k = key;
+    for round in 0..PHILOX_ROUNDS {
+        if round > 0 {
+            k = [k[0].wrapping_add(PHILOX_W0), k[1].wrapping_add(PHILOX_W1)];
+        }
+        let mut out = [[0u32; L]; 4];
+        for l in 0..L {
+            let p0 = u64::from(PHILOX_M0) * u64::from(c[0][l]);
+            let p1 = u64::from(PHILOX_M1) * u64::from(c[2][l]);
+            out[0][l] = ((p1 >> 32) as u32) ^ c[1][l] ^ k[0];
+            out[1][l] = p1 as u32;
+            out[2][l] = ((p0 >> 32) as u32) ^ c[3][l] ^ k[1];
+            out[3][l] = p0 as u32;
+        }
+        c = out;
+    }
+    c
 }
 
 /// The four Philox words of one draw: `philox4x32_10(philox_counter(particle,
@@ -189,17 +290,53 @@ pub fn philox_words(seed: u64, filter: u32, particle: u32, step: u32, stream: u3
 
 /// Four uniforms in (0, 1) from one Philox call: [`u32_to_unit_f32`] of each
 /// word of [`philox_words`], in word order.
-#[inline]
+#[inline(always)]
 pub fn uniforms4(seed: u64, filter: u32, particle: u32, step: u32, stream: u32) -> [f32; 4] {
     philox_words(seed, filter, particle, step, stream).map(u32_to_unit_f32)
 }
 
 /// Four standard normals from one Philox call: with `u = uniforms4(..)`,
 /// `(z0, z1) = box_muller(u[0], u[1])` and `(z2, z3) = box_muller(u[2], u[3])`.
-#[inline]
+#[inline(always)]
 pub fn normals4(seed: u64, filter: u32, particle: u32, step: u32, stream: u32) -> [f32; 4] {
     let u = uniforms4(seed, filter, particle, step, stream);
     let (z0, z1) = box_muller(u[0], u[1]);
     let (z2, z3) = box_muller(u[2], u[3]);
     [z0, z1, z2, z3]
+}
+
+/// Standard normals of `L` consecutive particles `first..first + L` for one
+/// `(step, stream)` under the key of `(seed, filter)`, lane-major by word
+/// (`z[w][l]`): `K` Box-Muller pairs of the Philox words `(0, 1)`, then
+/// `(2, 3)`. With `K = 2`, lane `l` is [`normals4`] of particle
+/// `first + l`; with `K = 1` only `z[0]` and `z[1]` are drawn (the rest is
+/// zero), as `box_muller(u[0], u[1])` of [`uniforms4`]. Vectorised over the
+/// lanes ([`philox4x32_10_lanes`]; the polynomial `ln`, `cos`, `sin`).
+#[inline(always)]
+pub fn normals4_lanes<const L: usize, const K: usize>(
+    seed: u64,
+    filter: u32,
+    first: u32,
+    step: u32,
+    stream: u32,
+) -> [[f32; L]; 4] {
+    let mut ctr = [[0u32; L]; 4];
+    for l in 0..L {
+        ctr[0][l] = first.wrapping_add(l as u32);
+        ctr[1][l] = step;
+        ctr[2][l] = stream;
+    }
+    let w = philox4x32_10_lanes(ctr, philox_key(seed, filter));
+    let mut z = [[0.0f32; L]; 4];
+    for pair in 0..K.min(2) {
+        for l in 0..L {
+            let (a, b) = box_muller(
+                u32_to_unit_f32(w[2 * pair][l]),
+                u32_to_unit_f32(w[2 * pair + 1][l]),
+            );
+            z[2 * pair][l] = a;
+            z[2 * pair + 1][l] = b;
+        }
+    }
+    z
 }

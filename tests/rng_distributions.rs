@@ -73,14 +73,60 @@ proptest! {
 fn box_muller_extremes_and_known_values() {
     let (z0, z1) = box_muller(u32_to_unit_f32(0), u32_to_unit_f32(0));
     assert!(z0.is_finite() && z1.is_finite());
-    // u2 = 1/2 -> theta = 0: (r, 0) with r = sqrt(-2 ln u1).
+    // u2 = 1/2 -> angle pi: (-r, 0) with r = sqrt(-2 ln u1), exactly (the
+    // quarter-turn reduction leaves r = 0 for the polynomials).
     let u1 = 0.25f32;
+    let r = (-2.0 * 0.25f64.ln()).sqrt();
     let (a, b) = box_muller(u1, 0.5);
-    assert!((a - (-2.0 * 0.25f32.ln()).sqrt()).abs() < 1e-6);
+    assert!((f64::from(a) + r).abs() < 1e-6 * r, "{a}");
     assert_eq!(b, 0.0);
-    // u2 = 3/4 -> theta = pi/2: (~0, r).
+    // u2 = 3/4 -> angle 3 pi / 2: (0, -r).
     let (a, b) = box_muller(u1, 0.75);
-    assert!(a.abs() < 1e-6 && (b - 1.665_109_2).abs() < 1e-5);
+    assert!(
+        a.abs() < 1e-6 && (f64::from(b) + r).abs() < 1e-6 * r,
+        "{a} {b}"
+    );
+    // u2 = 1/8 -> angle pi / 4: (r, r) / sqrt 2.
+    let (a, b) = box_muller(u1, 0.125);
+    let h = r / 2f64.sqrt();
+    assert!((f64::from(a) - h).abs() < 1e-6 * r && (f64::from(b) - h).abs() < 1e-6 * r);
+}
+
+/// `ln_positive` and `cos_sin_turn` (the polynomial `ln`, `cos` and `sin`
+/// shared with the shaders) against f64 libm over a dense grid: within 3
+/// f32 ulps of the true value (relative to the value for `ln`, to 1 for
+/// `cos`/`sin`, whose arguments are exact turns).
+#[test]
+fn polynomial_ln_and_turn_match_libm() {
+    use auvnav::rng::{cos_sin_turn, ln_positive};
+    let eps = f64::from(f32::EPSILON);
+    let mut worst_ln = 0.0f64;
+    let mut worst_cs = 0.0f64;
+    for k in 0..(1u32 << 20) {
+        let u = u32_to_unit_f32(k << 12 | 0x5a5);
+        let ln = f64::from(ln_positive(u));
+        let want = f64::from(u).ln();
+        worst_ln = worst_ln.max((ln - want).abs() / want.abs().max(1e-30));
+        let (c, s) = cos_sin_turn(u);
+        let ang = 2.0 * std::f64::consts::PI * f64::from(u);
+        worst_cs = worst_cs.max((f64::from(c) - ang.cos()).abs());
+        worst_cs = worst_cs.max((f64::from(s) - ang.sin()).abs());
+    }
+    for &x in &[1.0f32, 2.0, 0.5, 1e-30, 3.4e38, 1.000_000_1, 0.999_999_94] {
+        let ln = f64::from(ln_positive(x));
+        let want = f64::from(x).ln();
+        assert!(
+            (ln - want).abs() <= 3.0 * eps * want.abs().max(eps),
+            "ln {x}: {ln} vs {want}"
+        );
+    }
+    eprintln!(
+        "ln: worst {:.2} ulp rel; cos/sin: worst {:.2} ulp",
+        worst_ln / eps,
+        worst_cs / eps
+    );
+    assert!(worst_ln <= 3.0 * eps, "ln worst {worst_ln}");
+    assert!(worst_cs <= 3.0 * eps, "cos/sin worst {worst_cs}");
 }
 
 #[test]

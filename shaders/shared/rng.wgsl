@@ -2,15 +2,14 @@
 // Twin: src/rng.rs (kept in sync with that file, operation for operation).
 // WGSL has no u64, so the high word of a 32 x 32 bit product is built from
 // 16-bit limbs exactly as `rng::mulhi_limbs` does; the integers are then
-// bit-identical to the CPU's. Normals go through log/sqrt/cos/sin, whose last
-// bits differ between implementations.
+// bit-identical to the CPU's. Normals go through our own ln/cos/sin
+// polynomials (the same operations as the CPU's) and sqrt.
 
 const PHILOX_M0: u32 = 0xD2511F53u;
 const PHILOX_M1: u32 = 0xCD9E8D57u;
 const PHILOX_W0: u32 = 0x9E3779B9u;
 const PHILOX_W1: u32 = 0xBB67AE85u;
 const PHILOX_ROUNDS: u32 = 10u;
-const PI_F32: f32 = 3.14159265358979323846;
 
 // High 32 bits of a * b from 16-bit limbs (rng::mulhi_limbs).
 fn mulhi(a: u32, b: u32) -> u32 {
@@ -68,11 +67,50 @@ fn uniform_index(bits: u32, n: u32) -> u32 {
     return mulhi(bits, n);
 }
 
-// Two standard normals (rng::box_muller): theta = pi (2 u2 - 1).
+// ln 2 split (rng::LN2_HI / LN2_LO, fdlibm's logf constants).
+const LN2_HI: f32 = 0.6931381f;
+const LN2_LO: f32 = 9.058001e-6f;
+const SQRT2_F32: f32 = 1.4142135f;
+const FRAC_PI_2_F32: f32 = 1.5707964f;
+
+// Natural log of a positive normal f32 (rng::ln_positive): exponent split,
+// m in [1/sqrt 2, sqrt 2), atanh series to s^9.
+fn ln_positive(x: f32) -> f32 {
+    let bits = bitcast<u32>(x);
+    let e0 = i32((bits >> 23u) & 0xffu) - 127;
+    let m0 = bitcast<f32>((bits & 0x007fffffu) | 0x3f800000u);
+    let big = m0 > SQRT2_F32;
+    let m = select(m0, 0.5 * m0, big);
+    let e = select(e0, e0 + 1, big);
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let poly = 1.0 + s2 * (0.33333334f + s2 * (0.2f + s2 * (0.14285715f + s2 * 0.11111111f)));
+    let ef = f32(e);
+    return ef * LN2_HI + (ef * LN2_LO + 2.0 * s * poly);
+}
+
+// (cos(2 pi u), sin(2 pi u)) for u in [0, 1] (rng::cos_sin_turn): exact
+// quarter-turn reduction, Taylor polynomials on [-pi/4, pi/4].
+fn cos_sin_turn(u: f32) -> vec2<f32> {
+    let t = 4.0 * u;
+    let k = u32(t + 0.5);
+    let f = t - f32(k);
+    let r = f * FRAC_PI_2_F32;
+    let r2 = r * r;
+    let sin_r = r * (1.0 + r2 * (-0.16666667f + r2 * (0.008333334f + r2 * (-0.0001984127f + r2 * 2.7557319e-6f))));
+    let cos_r = 1.0 + r2 * (-0.5 + r2 * (0.041666668f + r2 * (-0.0013888889f + r2 * (2.4801588e-5f + r2 * -2.755732e-7f))));
+    let q = k & 3u;
+    let odd = (q & 1u) == 1u;
+    let c = select(cos_r, sin_r, odd);
+    let s = select(sin_r, cos_r, odd);
+    return vec2<f32>(select(c, -c, q == 1u || q == 2u), select(s, -s, q >= 2u));
+}
+
+// Two standard normals (rng::box_muller): r = sqrt(-2 ln u1), angle 2 pi u2.
 fn box_muller(u1: f32, u2: f32) -> vec2<f32> {
-    let r = sqrt(-2.0 * log(u1));
-    let theta = PI_F32 * (2.0 * u2 - 1.0);
-    return vec2<f32>(r * cos(theta), r * sin(theta));
+    let r = sqrt(-2.0 * ln_positive(u1));
+    let cs = cos_sin_turn(u2);
+    return vec2<f32>(r * cs.x, r * cs.y);
 }
 
 // Four uniforms of one call, word order (rng::uniforms4).

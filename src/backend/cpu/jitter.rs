@@ -1,7 +1,8 @@
 //! Stage `jitter` (twin of `shaders/jitter.wgsl`): the regularisation kernel
 //! of (74) (Musso, Oudjane & Le Gland 2001), also used for roughening and
 //! MAPR's kernel draws: `x_i <- x_i (+) L eps_i`, `eps_i ~ N(0, I)` from
-//! Philox (`(i, step, streams::JITTER + 0..4)`, 16 normals), where `L` is a
+//! Philox (`(i, step, streams::JITTER + 0..4)`, four normals per stream, as
+//! many streams as `n_err` needs), where `L` is a
 //! lower-triangular factor of the kernel covariance (already scaled by the
 //! bandwidth) in the error space `[dv, dp, dtheta (, db_g, db_a)]`, and
 //! `(+)` adds in every component except the attitude, which is rotated:
@@ -22,7 +23,7 @@ use super::store::{Particles, State, IP, IQ, IV};
 use super::{for_each_item, RngKey, CHUNK};
 use crate::attitude::quat_from_rotvec;
 use crate::backend::cpu::estimate::error_vector;
-use crate::backend::cpu::propagate::{quat_mul4, quat_unit};
+use crate::backend::cpu::propagate::{quat_mul4, quat_unit, LANES};
 use crate::backend::streams;
 
 /// The optimal bandwidth of the Gaussian kernel for dimension `n_x` and `n`
@@ -108,14 +109,45 @@ impl Kernel {
     }
 }
 
-/// Apply the kernel to one particle (thread `particle` of the kernel).
+/// The standard normals of particle `particle`'s kernel draw: words
+/// `0..4 * ceil(n_err / 4)` of the streams `JITTER + 0, 1, ..` (each a
+/// [`RngKey::normals4`]); the rest zero.
 #[inline]
-pub fn jitter_particle(s: &mut State, particle: u32, step: u32, key: &RngKey, k: &Kernel) {
+pub fn jitter_normals(particle: u32, step: u32, key: &RngKey, n_err: usize) -> [f32; 16] {
     let mut eps = [0.0f32; 16];
-    for c in 0..4 {
+    for c in 0..n_err.div_ceil(4).min(4) {
         let z = key.normals4(particle, step, streams::JITTER + c as u32);
         eps[4 * c..4 * c + 4].copy_from_slice(&z);
     }
+    eps
+}
+
+/// [`jitter_normals`] of the `LANES` particles `first..first + LANES`
+/// (`eps[l]` is lane `l`'s), vectorised over the lanes.
+#[inline]
+fn jitter_normals_block(first: u32, step: u32, key: &RngKey, n_err: usize) -> [[f32; 16]; LANES] {
+    let mut eps = [[0.0f32; 16]; LANES];
+    for c in 0..n_err.div_ceil(4).min(4) {
+        let z = key.normals4_lanes::<LANES, 2>(first, step, streams::JITTER + c as u32);
+        for (l, e) in eps.iter_mut().enumerate() {
+            for w in 0..4 {
+                e[4 * c + w] = z[w][l];
+            }
+        }
+    }
+    eps
+}
+
+/// Apply the kernel to one particle (thread `particle` of the kernel).
+#[inline]
+pub fn jitter_particle(s: &mut State, particle: u32, step: u32, key: &RngKey, k: &Kernel) {
+    apply_kernel(s, &jitter_normals(particle, step, key, k.n_err), k);
+}
+
+/// `x <- x (+) (L eps - shrink (x - mean))` for one particle, given its
+/// normals `eps` (see the module docs).
+#[inline]
+pub fn apply_kernel(s: &mut State, eps: &[f32; 16], k: &Kernel) {
     let mut e = [0.0f32; 15];
     if k.shrink > 0.0 {
         let d = error_vector(s, &k.mean, k.n_err);
@@ -149,15 +181,26 @@ pub fn jitter_particle(s: &mut State, particle: u32, step: u32, key: &RngKey, k:
 
 /// Stage `jitter`: apply the kernel to every particle whose `mask` entry is
 /// non-zero (all particles when `mask` is `None`), for filter step `step`.
+/// The normals are drawn [`LANES`] particles at a time (a block with no
+/// selected particle draws none); each particle's values are those of
+/// [`jitter_particle`].
 pub fn jitter(p: &mut Particles, mask: Option<&[u8]>, k: &Kernel, key: &RngKey, step: u32) {
+    let picked = |i: usize| mask.is_none_or(|m| m[i] != 0);
     for_each_item(p.chunks_mut(CHUNK), |mut c| {
-        for j in 0..c.len {
-            let i = c.start + j;
-            if mask.is_none_or(|m| m[i] != 0) {
-                let mut s = c.load(j);
-                jitter_particle(&mut s, i as u32, step, key, k);
-                c.store(j, &s);
+        let mut j = 0;
+        while j < c.len {
+            let m = LANES.min(c.len - j);
+            if (0..m).any(|l| picked(c.start + j + l)) {
+                let eps = jitter_normals_block((c.start + j) as u32, step, key, k.n_err);
+                for (l, e) in eps.iter().enumerate().take(m) {
+                    if picked(c.start + j + l) {
+                        let mut s = c.load(j + l);
+                        apply_kernel(&mut s, e, k);
+                        c.store(j + l, &s);
+                    }
+                }
             }
+            j += m;
         }
     });
 }

@@ -97,6 +97,18 @@ impl RngKey {
         crate::rng::uniforms4(self.seed, self.filter, particle, step, stream)
     }
 
+    /// Standard normals of particles `first..first + L` for `(step,
+    /// stream)`, `K` Box-Muller pairs ([`crate::rng::normals4_lanes`]).
+    #[inline(always)]
+    pub fn normals4_lanes<const L: usize, const K: usize>(
+        &self,
+        first: u32,
+        step: u32,
+        stream: u32,
+    ) -> [[f32; L]; 4] {
+        crate::rng::normals4_lanes::<L, K>(self.seed, self.filter, first, step, stream)
+    }
+
     /// The four raw Philox words for `(particle, step, stream)`.
     #[inline]
     pub fn words(&self, particle: u32, step: u32, stream: u32) -> [u32; 4] {

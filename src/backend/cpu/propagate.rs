@@ -39,7 +39,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use super::store::{Particles, State, StateModel, IBA, IBG, IP, IQ, IV};
+use super::store::{ChunkMut, Particles, State, StateModel, IBA, IBG, IP, IQ, IV, MAX_NX};
 use super::{for_each_item, RngKey, CHUNK};
 use crate::backend::streams;
 
@@ -144,8 +144,18 @@ pub fn quat_unit(q: [f32; 4]) -> [f32; 4] {
     }
 }
 
+/// Particles per block of the CPU loop: eight f32 lanes (one AVX2 register).
+/// Every lane does exactly the scalar arithmetic of its particle, so the
+/// block width changes nothing in the results.
+pub const LANES: usize = 8;
+
+/// `L` particles' states, component-major (`s[c][l]` is component `c` of
+/// lane `l`).
+pub type Block<const L: usize> = [[f32; L]; MAX_NX];
+
 /// One particle through the whole batch: the kernel body for thread
-/// `particle` (see the module docs for the order of operations).
+/// `particle` (see the module docs for the order of operations); a block of
+/// one lane.
 #[inline]
 pub fn propagate_particle(
     s: &mut State,
@@ -154,144 +164,260 @@ pub fn propagate_particle(
     prm: &PropagateParams,
     model: StateModel,
 ) {
+    let mut b: Block<1> = [[0.0]; MAX_NX];
+    for (c, v) in s.iter().enumerate() {
+        b[c][0] = *v;
+    }
+    propagate_block(&mut b, particle, steps, prm, model);
+    for (c, v) in s.iter_mut().enumerate() {
+        *v = b[c][0];
+    }
+}
+
+/// Lane `l` of a block as the scalar kinematic state.
+#[derive(Clone, Copy)]
+struct Kin {
+    v: [f32; 3],
+    p: [f32; 3],
+    q: [f32; 4],
+}
+
+/// One IMU step of one particle, steps 1-4 of the module docs: `f` and `w`
+/// are the specific force and rate with bias and noise applied, `r0` is
+/// `R(q0)` and becomes `R(q1)`.
+#[inline(always)]
+fn step_kinematics(k: &mut Kin, r0: &mut [[f32; 3]; 3], f: [f32; 3], w: [f32; 3], dt: f32, g: f32) {
+    let (v, p, q) = (k.v, k.p, k.q);
+    // 1. attitude
+    let th = [w[0] * dt, w[1] * dt, w[2] * dt];
+    let th2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2];
+    let hs = 0.5 * (1.0 - th2 * (1.0 / 24.0));
+    // increment form q + q (x) (dq - 1): see the module docs on rounding
+    let dq = [-th2 * 0.125, th[0] * hs, th[1] * hs, th[2] * hs];
+    let qd = quat_mul4(q, dq);
+    let q1 = [q[0] + qd[0], q[1] + qd[1], q[2] + qd[2], q[3] + qd[3]];
+    let n2 = q1[0] * q1[0] + q1[1] * q1[1] + q1[2] * q1[2] + q1[3] * q1[3];
+    // both branches computed, one kept (a select, so the lanes vectorise)
+    let qn = quat_unit(q1);
+    let keep = (n2 - 1.0).abs() <= NORM_TOL;
+    let q1 = [
+        if keep { q1[0] } else { qn[0] },
+        if keep { q1[1] } else { qn[1] },
+        if keep { q1[2] } else { qn[2] },
+        if keep { q1[3] } else { qn[3] },
+    ];
+    let r1 = rot_rows(q1);
+    // 2. gravity in body, averaged: R^T g_ned = g * (third row of R)
+    let hg = 0.5 * g;
+    let gb = [
+        hg * (r0[2][0] + r1[2][0]),
+        hg * (r0[2][1] + r1[2][1]),
+        hg * (r0[2][2] + r1[2][2]),
+    ];
+    // 3. Heun for the body velocity
+    let c0 = cross(w, v);
+    let vp = [
+        v[0] + dt * (f[0] + gb[0] - c0[0]),
+        v[1] + dt * (f[1] + gb[1] - c0[1]),
+        v[2] + dt * (f[2] + gb[2] - c0[2]),
+    ];
+    let vm = [
+        0.5 * (v[0] + vp[0]),
+        0.5 * (v[1] + vp[1]),
+        0.5 * (v[2] + vp[2]),
+    ];
+    let cm = cross(w, vm);
+    let v1 = [
+        v[0] + dt * (f[0] + gb[0] - cm[0]),
+        v[1] + dt * (f[1] + gb[1] - cm[1]),
+        v[2] + dt * (f[2] + gb[2] - cm[2]),
+    ];
+    // 4. trapezoid for the position
+    let a0 = mat_vec(r0, v);
+    let a1 = mat_vec(&r1, v1);
+    let hd = 0.5 * dt;
+    k.p = [
+        p[0] + hd * (a0[0] + a1[0]),
+        p[1] + hd * (a0[1] + a1[1]),
+        p[2] + hd * (a0[2] + a1[2]),
+    ];
+    k.v = v1;
+    k.q = q1;
+    *r0 = r1;
+}
+
+/// `x[c + i][l] += sigma * z[i][l]` for `i < 3`: a random-walk increment.
+#[inline(always)]
+fn add_walk<const L: usize>(
+    x: &mut Block<L>,
+    c: usize,
+    sigma: f32,
+    z: &[[f32; L]; 4],
+    from: usize,
+) {
+    for i in 0..3 {
+        for l in 0..L {
+            x[c + i][l] += sigma * z[from + i][l];
+        }
+    }
+}
+
+/// `L` particles `first..first + L` through the whole batch, lane by lane
+/// in the scalar order of the module docs (each lane is one GPU thread).
+#[inline(always)]
+pub fn propagate_block<const L: usize>(
+    x: &mut Block<L>,
+    first: u32,
+    steps: &[ImuStep],
+    prm: &PropagateParams,
+    model: StateModel,
+) {
     let bias = model.has_bias();
-    let mut v = [s[IV], s[IV + 1], s[IV + 2]];
-    let mut p = [s[IP], s[IP + 1], s[IP + 2]];
-    let mut q = [s[IQ], s[IQ + 1], s[IQ + 2], s[IQ + 3]];
-    let mut bg = [s[IBG], s[IBG + 1], s[IBG + 2]];
-    let mut ba = [s[IBA], s[IBA + 1], s[IBA + 2]];
-    let mut r0 = rot_rows(q);
+    let mut r0 = [[[0.0f32; 3]; 3]; L];
+    for (l, r) in r0.iter_mut().enumerate() {
+        *r = rot_rows([x[IQ][l], x[IQ + 1][l], x[IQ + 2][l], x[IQ + 3][l]]);
+    }
     for st in steps {
         let dt = st.dt;
         if !(dt > 0.0) {
             continue;
         }
-        let mut f = [
-            st.accel[0] - ba[0],
-            st.accel[1] - ba[1],
-            st.accel[2] - ba[2],
-        ];
-        let mut w = [st.gyro[0] - bg[0], st.gyro[1] - bg[1], st.gyro[2] - bg[2]];
-        if prm.noise {
-            let na = prm.key.normals4(particle, st.step, streams::PROPAGATE_A);
-            // only two normals of this stream are used: one Box-Muller pair
-            let ub = prm.key.uniforms4(particle, st.step, streams::PROPAGATE_B);
-            let nb = crate::rng::box_muller(ub[0], ub[1]);
-            let (sa, sg) = (st.sigma[0], st.sigma[1]);
-            f[0] += sa * na[0];
-            f[1] += sa * na[1];
-            f[2] += sa * na[2];
-            w[0] += sg * na[3];
-            w[1] += sg * nb.0;
-            w[2] += sg * nb.1;
+        let (na, nb) = if prm.noise {
+            (
+                prm.key
+                    .normals4_lanes::<L, 2>(first, st.step, streams::PROPAGATE_A),
+                // only two normals of this stream are used: one Box-Muller pair
+                prm.key
+                    .normals4_lanes::<L, 1>(first, st.step, streams::PROPAGATE_B),
+            )
+        } else {
+            ([[0.0; L]; 4], [[0.0; L]; 4])
+        };
+        let (sa, sg) = (st.sigma[0], st.sigma[1]);
+        for l in 0..L {
+            let mut f = [
+                st.accel[0] - x[IBA][l],
+                st.accel[1] - x[IBA + 1][l],
+                st.accel[2] - x[IBA + 2][l],
+            ];
+            let mut w = [
+                st.gyro[0] - x[IBG][l],
+                st.gyro[1] - x[IBG + 1][l],
+                st.gyro[2] - x[IBG + 2][l],
+            ];
+            if prm.noise {
+                f[0] += sa * na[0][l];
+                f[1] += sa * na[1][l];
+                f[2] += sa * na[2][l];
+                w[0] += sg * na[3][l];
+                w[1] += sg * nb[0][l];
+                w[2] += sg * nb[1][l];
+            }
+            let mut k = Kin {
+                v: [x[IV][l], x[IV + 1][l], x[IV + 2][l]],
+                p: [x[IP][l], x[IP + 1][l], x[IP + 2][l]],
+                q: [x[IQ][l], x[IQ + 1][l], x[IQ + 2][l], x[IQ + 3][l]],
+            };
+            step_kinematics(&mut k, &mut r0[l], f, w, dt, prm.g);
+            for i in 0..3 {
+                x[IV + i][l] = k.v[i];
+                x[IP + i][l] = k.p[i];
+            }
+            for i in 0..4 {
+                x[IQ + i][l] = k.q[i];
+            }
         }
-        // 1. attitude
-        let th = [w[0] * dt, w[1] * dt, w[2] * dt];
-        let th2 = th[0] * th[0] + th[1] * th[1] + th[2] * th[2];
-        let hs = 0.5 * (1.0 - th2 * (1.0 / 24.0));
-        // increment form q + q (x) (dq - 1): see the module docs on rounding
-        let dq = [-th2 * 0.125, th[0] * hs, th[1] * hs, th[2] * hs];
-        let qd = quat_mul4(q, dq);
-        let mut q1 = [q[0] + qd[0], q[1] + qd[1], q[2] + qd[2], q[3] + qd[3]];
-        let n2 = q1[0] * q1[0] + q1[1] * q1[1] + q1[2] * q1[2] + q1[3] * q1[3];
-        if !((n2 - 1.0).abs() <= NORM_TOL) {
-            q1 = quat_unit(q1);
-        }
-        let r1 = rot_rows(q1);
-        // 2. gravity in body, averaged: R^T g_ned = g * (third row of R)
-        let hg = 0.5 * prm.g;
-        let gb = [
-            hg * (r0[2][0] + r1[2][0]),
-            hg * (r0[2][1] + r1[2][1]),
-            hg * (r0[2][2] + r1[2][2]),
-        ];
-        // 3. Heun for the body velocity
-        let c0 = cross(w, v);
-        let vp = [
-            v[0] + dt * (f[0] + gb[0] - c0[0]),
-            v[1] + dt * (f[1] + gb[1] - c0[1]),
-            v[2] + dt * (f[2] + gb[2] - c0[2]),
-        ];
-        let vm = [
-            0.5 * (v[0] + vp[0]),
-            0.5 * (v[1] + vp[1]),
-            0.5 * (v[2] + vp[2]),
-        ];
-        let cm = cross(w, vm);
-        let v1 = [
-            v[0] + dt * (f[0] + gb[0] - cm[0]),
-            v[1] + dt * (f[1] + gb[1] - cm[1]),
-            v[2] + dt * (f[2] + gb[2] - cm[2]),
-        ];
-        // 4. trapezoid for the position
-        let a0 = mat_vec(&r0, v);
-        let a1 = mat_vec(&r1, v1);
-        let hd = 0.5 * dt;
-        p = [
-            p[0] + hd * (a0[0] + a1[0]),
-            p[1] + hd * (a0[1] + a1[1]),
-            p[2] + hd * (a0[2] + a1[2]),
-        ];
-        v = v1;
-        q = q1;
-        r0 = r1;
         // 5. random walks
         if prm.noise {
             if bias {
                 let nc = prm
                     .key
-                    .normals4(particle, st.step, streams::PROPAGATE_BIAS_A);
-                let ud = prm
+                    .normals4_lanes::<L, 2>(first, st.step, streams::PROPAGATE_BIAS_A);
+                let nd = prm
                     .key
-                    .uniforms4(particle, st.step, streams::PROPAGATE_BIAS_B);
-                let nd = crate::rng::box_muller(ud[0], ud[1]);
-                let (sbg, sba) = (st.sigma[2], st.sigma[3]);
-                bg = [
-                    bg[0] + sbg * nc[0],
-                    bg[1] + sbg * nc[1],
-                    bg[2] + sbg * nc[2],
-                ];
-                ba = [ba[0] + sba * nc[3], ba[1] + sba * nd.0, ba[2] + sba * nd.1];
+                    .normals4_lanes::<L, 1>(first, st.step, streams::PROPAGATE_BIAS_B);
+                add_walk(x, IBG, st.sigma[2], &nc, 0);
+                let (sba, mut z) = (st.sigma[3], [[0.0f32; L]; 4]);
+                z[0] = nc[3];
+                z[1] = nd[0];
+                z[2] = nd[1];
+                add_walk(x, IBA, sba, &z, 0);
             }
             if st.sigma_rw[0] > 0.0 {
                 let n = prm
                     .key
-                    .normals4(particle, st.step, streams::PROPAGATE_VEL_RW);
-                let sv = st.sigma_rw[0];
-                v = [v[0] + sv * n[0], v[1] + sv * n[1], v[2] + sv * n[2]];
+                    .normals4_lanes::<L, 2>(first, st.step, streams::PROPAGATE_VEL_RW);
+                add_walk(x, IV, st.sigma_rw[0], &n, 0);
             }
             if st.sigma_rw[1] > 0.0 {
                 let n = prm
                     .key
-                    .normals4(particle, st.step, streams::PROPAGATE_POS_RW);
-                let sp = st.sigma_rw[1];
-                p = [p[0] + sp * n[0], p[1] + sp * n[1], p[2] + sp * n[2]];
+                    .normals4_lanes::<L, 2>(first, st.step, streams::PROPAGATE_POS_RW);
+                add_walk(x, IP, st.sigma_rw[1], &n, 0);
             }
         }
     }
-    s[IV..IV + 3].copy_from_slice(&v);
-    s[IP..IP + 3].copy_from_slice(&p);
-    s[IQ..IQ + 4].copy_from_slice(&q);
-    if bias {
-        s[IBG..IBG + 3].copy_from_slice(&bg);
-        s[IBA..IBA + 3].copy_from_slice(&ba);
+}
+
+/// One chunk, in blocks of [`LANES`] (the last block padded with copies of
+/// the chunk's last particle, whose results are dropped).
+#[inline(always)]
+fn propagate_chunk(
+    c: &mut ChunkMut<'_>,
+    steps: &[ImuStep],
+    prm: &PropagateParams,
+    model: StateModel,
+) {
+    let nx = model.nx();
+    let mut j = 0;
+    while j < c.len {
+        let m = LANES.min(c.len - j);
+        let mut b: Block<LANES> = [[0.0; LANES]; MAX_NX];
+        for comp in 0..nx {
+            for l in 0..LANES {
+                b[comp][l] = c.x[comp][j + l.min(m - 1)];
+            }
+        }
+        propagate_block(&mut b, (c.start + j) as u32, steps, prm, model);
+        for comp in 0..nx {
+            c.x[comp][j..j + m].copy_from_slice(&b[comp][..m]);
+        }
+        j += m;
     }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+/// [`propagate_chunk`] compiled for AVX2 (the same operations; Rust never
+/// fuses a multiply and an add, so the bits are those of the baseline build).
+unsafe fn propagate_chunk_avx2(
+    c: &mut ChunkMut<'_>,
+    steps: &[ImuStep],
+    prm: &PropagateParams,
+    model: StateModel,
+) {
+    propagate_chunk(c, steps, prm, model)
 }
 
 /// Stage `propagate`: every particle through the batch `steps`, in parallel
 /// over chunks of [`CHUNK`] (particle `i` uses Philox counters
 /// `(i, steps[j].step, stream)`, so the result is independent of the thread
-/// count).
+/// count). Within a chunk, blocks of [`LANES`] particles run in lockstep
+/// (vectorised; on x86-64 with AVX2 when the CPU has it).
 pub fn propagate(p: &mut Particles, steps: &[ImuStep], prm: &PropagateParams) {
     if steps.is_empty() {
         return;
     }
     let model = p.model();
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = std::arch::is_x86_feature_detected!("avx2");
     for_each_item(p.chunks_mut(CHUNK), |mut c| {
-        for j in 0..c.len {
-            let mut s = c.load(j);
-            propagate_particle(&mut s, (c.start + j) as u32, steps, prm, model);
-            c.store(j, &s);
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            // SAFETY: the CPU has AVX2 (checked above).
+            unsafe { propagate_chunk_avx2(&mut c, steps, prm, model) };
+            return;
         }
+        propagate_chunk(&mut c, steps, prm, model);
     });
 }
