@@ -320,13 +320,24 @@ pub fn normals4_lanes<const L: usize, const K: usize>(
     step: u32,
     stream: u32,
 ) -> [[f32; L]; 4] {
-    let mut ctr = [[0u32; L]; 4];
-    for l in 0..L {
-        ctr[0][l] = first.wrapping_add(l as u32);
-        ctr[1][l] = step;
-        ctr[2][l] = stream;
+    let mut particles = [0u32; L];
+    for (l, p) in particles.iter_mut().enumerate() {
+        *p = first.wrapping_add(l as u32);
     }
-    let w = philox4x32_10_lanes(ctr, philox_key(seed, filter));
+    normals4_at::<L, K>(seed, filter, particles, step, stream)
+}
+
+/// [`normals4_lanes`] for any `L` particle indices (lane `l` draws for
+/// particle `particles[l]`).
+#[inline(always)]
+pub fn normals4_at<const L: usize, const K: usize>(
+    seed: u64,
+    filter: u32,
+    particles: [u32; L],
+    step: u32,
+    stream: u32,
+) -> [[f32; L]; 4] {
+    let w = words4_at(seed, filter, particles, step, stream);
     let mut z = [[0.0f32; L]; 4];
     for pair in 0..K.min(2) {
         for l in 0..L {
@@ -339,4 +350,23 @@ pub fn normals4_lanes<const L: usize, const K: usize>(
         }
     }
     z
+}
+
+/// The Philox words ([`philox_words`]) of `L` particle indices at once,
+/// word-major (`w[k][l]` is word `k` of particle `particles[l]`).
+#[inline(always)]
+pub fn words4_at<const L: usize>(
+    seed: u64,
+    filter: u32,
+    particles: [u32; L],
+    step: u32,
+    stream: u32,
+) -> [[u32; L]; 4] {
+    let mut ctr = [[0u32; L]; 4];
+    for l in 0..L {
+        ctr[0][l] = particles[l];
+        ctr[1][l] = step;
+        ctr[2][l] = stream;
+    }
+    philox4x32_10_lanes(ctr, philox_key(seed, filter))
 }

@@ -288,17 +288,28 @@ pub fn weighted_moments(p: &Particles, w: &[f32], q_ref: [f32; 4]) -> Moments {
     // pass 2: centred second moments, upper triangle a <= b
     let m = n_err * (n_err + 1) / 2;
     let s2 = tree_sum_many(n, m, |start, len, rows| {
+        // error vectors of the block, component-major, then each product
+        // row over the block at once (the same products as particle by
+        // particle: `(w e_a) e_b`)
+        let mut we = [[0.0f32; BLOCK]; 15];
+        let mut eb = [[0.0f32; BLOCK]; 15];
         for t in 0..len {
             let i = start + t;
             let e = error_vector(&p.get(i), &mean, n_err);
             let wi = w[i];
-            let mut r = 0;
             for a in 0..n_err {
-                let we = wi * e[a];
-                for b in a..n_err {
-                    rows[r * BLOCK + t] = we * e[b];
-                    r += 1;
+                we[a][t] = wi * e[a];
+                eb[a][t] = e[a];
+            }
+        }
+        let mut r = 0;
+        for a in 0..n_err {
+            for b in a..n_err {
+                let row = &mut rows[r * BLOCK..r * BLOCK + len];
+                for t in 0..len {
+                    row[t] = we[a][t] * eb[b][t];
                 }
+                r += 1;
             }
         }
     });

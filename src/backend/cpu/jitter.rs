@@ -122,13 +122,18 @@ pub fn jitter_normals(particle: u32, step: u32, key: &RngKey, n_err: usize) -> [
     eps
 }
 
-/// [`jitter_normals`] of the `LANES` particles `first..first + LANES`
-/// (`eps[l]` is lane `l`'s), vectorised over the lanes.
+/// [`jitter_normals`] of the [`LANES`] particles `particles` (`eps[l]` is
+/// lane `l`'s), vectorised over the lanes.
 #[inline]
-fn jitter_normals_block(first: u32, step: u32, key: &RngKey, n_err: usize) -> [[f32; 16]; LANES] {
+pub fn jitter_normals_block(
+    particles: [u32; LANES],
+    step: u32,
+    key: &RngKey,
+    n_err: usize,
+) -> [[f32; 16]; LANES] {
     let mut eps = [[0.0f32; 16]; LANES];
     for c in 0..n_err.div_ceil(4).min(4) {
-        let z = key.normals4_lanes::<LANES, 2>(first, step, streams::JITTER + c as u32);
+        let z = key.normals4_at::<LANES, 2>(particles, step, streams::JITTER + c as u32);
         for (l, e) in eps.iter_mut().enumerate() {
             for w in 0..4 {
                 e[4 * c + w] = z[w][l];
@@ -136,6 +141,12 @@ fn jitter_normals_block(first: u32, step: u32, key: &RngKey, n_err: usize) -> [[
         }
     }
     eps
+}
+
+/// `LANES` consecutive particle indices from `first`.
+#[inline]
+pub fn lane_ids(first: usize) -> [u32; LANES] {
+    std::array::from_fn(|l| (first + l) as u32)
 }
 
 /// Apply the kernel to one particle (thread `particle` of the kernel).
@@ -191,7 +202,7 @@ pub fn jitter(p: &mut Particles, mask: Option<&[u8]>, k: &Kernel, key: &RngKey, 
         while j < c.len {
             let m = LANES.min(c.len - j);
             if (0..m).any(|l| picked(c.start + j + l)) {
-                let eps = jitter_normals_block((c.start + j) as u32, step, key, k.n_err);
+                let eps = jitter_normals_block(lane_ids(c.start + j), step, key, k.n_err);
                 for (l, e) in eps.iter().enumerate().take(m) {
                     if picked(c.start + j + l) {
                         let mut s = c.load(j + l);

@@ -23,10 +23,12 @@
 //! for a given nomination and ancestors ([`mapr`]).
 
 use super::inject::{inject_particle, Pinned};
-use super::jitter::{jitter_particle, Kernel};
+use super::jitter::{apply_kernel, jitter_normals_block, Kernel};
+use super::propagate::LANES;
 use super::store::Particles;
 use super::{map_items, RngKey, CHUNK};
 use crate::backend::streams;
+use crate::rng::u32_to_unit_f32;
 use crate::Result;
 
 /// MAPR's replacement proportion `rho = clamp(1 - ess / n, rho_min, rho_max)`.
@@ -118,20 +120,28 @@ pub fn mapr(
     super::gather::gather(p, ancestors, &mut tmp)?;
     let counts: Vec<usize> = map_items(tmp.chunks_mut(CHUNK), |mut c| {
         let mut injected = 0;
-        for j in 0..c.len {
-            let slot = slots[c.start + j];
-            let mut s = c.load(j);
-            let meas = mv
-                .pin
-                .filter(|_| key.uniforms4(slot, step, streams::SPLIT)[0] < mv.beta);
-            match meas {
-                Some(pin) => {
-                    inject_particle(&mut s, slot, step, key, pin);
-                    injected += 1;
+        let mut j = 0;
+        while j < c.len {
+            // a block of LANES slots (the last padded with its last slot):
+            // split uniforms and kernel normals drawn for the block at once
+            let m = LANES.min(c.len - j);
+            let ids: [u32; LANES] = std::array::from_fn(|l| slots[c.start + j + l.min(m - 1)]);
+            let split = key.words4_at(ids, step, streams::SPLIT)[0];
+            let eps = jitter_normals_block(ids, step, key, mv.kernel.n_err);
+            for l in 0..m {
+                let slot = ids[l];
+                let mut s = c.load(j + l);
+                let meas = mv.pin.filter(|_| u32_to_unit_f32(split[l]) < mv.beta);
+                match meas {
+                    Some(pin) => {
+                        inject_particle(&mut s, slot, step, key, pin);
+                        injected += 1;
+                    }
+                    None => apply_kernel(&mut s, &eps[l], mv.kernel),
                 }
-                None => jitter_particle(&mut s, slot, step, key, mv.kernel),
+                c.store(j + l, &s);
             }
-            c.store(j, &s);
+            j += m;
         }
         injected
     });

@@ -109,6 +109,29 @@ impl RngKey {
         crate::rng::normals4_lanes::<L, K>(self.seed, self.filter, first, step, stream)
     }
 
+    /// [`RngKey::normals4_lanes`] for any `L` particle indices.
+    #[inline(always)]
+    pub fn normals4_at<const L: usize, const K: usize>(
+        &self,
+        particles: [u32; L],
+        step: u32,
+        stream: u32,
+    ) -> [[f32; L]; 4] {
+        crate::rng::normals4_at::<L, K>(self.seed, self.filter, particles, step, stream)
+    }
+
+    /// The Philox words of `L` particle indices, word-major
+    /// ([`crate::rng::words4_at`]).
+    #[inline(always)]
+    pub fn words4_at<const L: usize>(
+        &self,
+        particles: [u32; L],
+        step: u32,
+        stream: u32,
+    ) -> [[u32; L]; 4] {
+        crate::rng::words4_at(self.seed, self.filter, particles, step, stream)
+    }
+
     /// The four raw Philox words for `(particle, step, stream)`.
     #[inline]
     pub fn words(&self, particle: u32, step: u32, stream: u32) -> [u32; 4] {
