@@ -56,12 +56,13 @@ enum Command {
         /// ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary or mapr.
         #[arg(long)]
         filter: String,
-        /// Particles (particle filters).
-        #[arg(long, default_value_t = 1000)]
-        particles: usize,
-        /// systematic, stratified, multinomial, residual or metropolis.
-        #[arg(long, default_value = "systematic")]
-        resampling: String,
+        /// Particles (particle filters; default: the config's `[particle] particles`, 1000).
+        #[arg(long)]
+        particles: Option<usize>,
+        /// systematic, stratified, multinomial, residual or metropolis
+        /// (default: the config's `[particle] resampling`, systematic).
+        #[arg(long)]
+        resampling: Option<String>,
         /// auto, cpu or gpu (particle filters; Kalman filters run on the CPU).
         #[arg(long, default_value = "auto")]
         backend: String,
@@ -120,8 +121,8 @@ fn progress(show: bool, what: &str) -> ProgressBar {
 fn cmd_run(
     log_dir: PathBuf,
     filter: String,
-    particles: usize,
-    resampling: String,
+    particles: Option<usize>,
+    resampling: Option<String>,
     backend: String,
     gps: Option<String>,
     init: String,
@@ -137,8 +138,12 @@ fn cmd_run(
     };
     let spec = RunSpec {
         filter,
-        particles,
-        resampling: resampling.parse::<ResamplingScheme>()?,
+        particles: particles.unwrap_or(config.particle.particles),
+        resampling: match resampling {
+            Some(r) => r.parse::<ResamplingScheme>()?,
+            None => config.particle.resampling,
+        },
+        particle: config.particle,
         backend: backend.parse::<BackendChoice>()?,
         gps: gps.as_deref().map(str::parse::<GpsMode>).transpose()?,
         init: init.parse::<InitMode>()?,

@@ -42,6 +42,10 @@
 //! [guards]
 //! quat_radial_sigma = 1e-5
 //! recovery_inflation = 10.0
+//! [particle]               # particle filters: ParticleConfig's keys
+//! model = "nav10"          # or "bias16" (gyro and accelerometer bias states)
+//! [particle.mapr]
+//! beta = 0.1
 //! ```
 
 use std::path::Path;
@@ -49,6 +53,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::api::{GpsMode, SensorKind};
+use super::particle::ParticleConfig;
 use crate::{Error, Result};
 
 /// `[process]`: process noise. The IMU white noise is the log's figure
@@ -281,6 +286,12 @@ pub struct FilterConfig {
     pub ukf: UkfParams,
     /// `[guards]`.
     pub guards: Guards,
+    /// `[particle]`: the particle filters' parameters
+    /// ([`ParticleConfig`], its module docs list the keys). Left out of the
+    /// serialised form while it is the default, so configs and study specs
+    /// written before it existed read the same.
+    #[serde(skip_serializing_if = "ParticleConfig::is_default")]
+    pub particle: ParticleConfig,
 }
 
 fn check(name: &str, x: f64, ok: bool, expected: &str) -> Result<()> {
@@ -319,6 +330,7 @@ impl FilterConfig {
 
     /// Check every value's range.
     pub fn validate(&self) -> Result<()> {
+        self.particle.validate()?;
         let p = &self.process;
         check(
             "process.accel_scale",

@@ -35,12 +35,14 @@ pub struct MontecarloArgs {
     /// Runs per case and filter (run indices 0..R; noise seed = base seed + index).
     #[arg(long)]
     pub runs: u64,
-    /// Particle counts, comma-separated (each particle filter runs at each).
-    #[arg(long, value_delimiter = ',', default_value = "1000")]
-    pub particles: Vec<usize>,
-    /// systematic, stratified, multinomial, residual or metropolis.
-    #[arg(long, default_value = "systematic")]
-    pub resampling: String,
+    /// Particle counts, comma-separated (each particle filter runs at each;
+    /// default: the config's `[particle] particles`, 1000).
+    #[arg(long, value_delimiter = ',')]
+    pub particles: Option<Vec<usize>>,
+    /// systematic, stratified, multinomial, residual or metropolis
+    /// (default: the config's `[particle] resampling`, systematic).
+    #[arg(long)]
+    pub resampling: Option<String>,
     /// auto, cpu or gpu (particle filters; Kalman filters run on the CPU).
     #[arg(long, default_value = "auto")]
     pub backend: String,
@@ -108,8 +110,14 @@ impl MontecarloArgs {
             cases: self.cases.clone(),
             filters: self.filters.iter().map(|f| f.trim().to_string()).collect(),
             runs: self.runs,
-            particles: self.particles.clone(),
-            resampling: self.resampling.parse::<ResamplingScheme>()?,
+            particles: self
+                .particles
+                .clone()
+                .unwrap_or_else(|| vec![config.particle.particles]),
+            resampling: match &self.resampling {
+                Some(r) => r.parse::<ResamplingScheme>()?,
+                None => config.particle.resampling,
+            },
             backend: self.backend.parse::<BackendChoice>()?,
             gps: self.gps.as_deref().map(str::parse::<GpsMode>).transpose()?,
             init: self.init.parse::<InitMode>()?,

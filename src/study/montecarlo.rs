@@ -299,13 +299,14 @@ fn run_job(
     for cell in &job.cells {
         let run_spec = RunSpec {
             filter: cell.filter.clone(),
-            particles: cell.particles.unwrap_or(1000),
+            particles: cell.particles.unwrap_or(opts.config.particle.particles),
             resampling: opts.resampling,
             backend: opts.backend,
             gps: opts.gps,
             init: opts.init,
             seed: noise_seed,
             config: opts.config,
+            particle: opts.config.particle,
             output_rate_hz: opts.output_rate_hz,
             ..RunSpec::default()
         };

@@ -235,6 +235,11 @@ fn check(name: &str, x: f64, ok: bool, expected: &str) -> Result<()> {
 }
 
 impl ParticleConfig {
+    /// True when every parameter has its default value.
+    pub fn is_default(&self) -> bool {
+        *self == ParticleConfig::default()
+    }
+
     /// Check every value's range.
     pub fn validate(&self) -> Result<()> {
         if self.particles < 2 || self.particles > (1 << 28) {
