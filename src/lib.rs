@@ -17,6 +17,7 @@
 
 pub mod attitude;
 pub mod backend;
+pub mod bench;
 pub mod error;
 pub mod filter;
 pub mod log;

@@ -6,6 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
+use auvnav::bench::{parse_backends, parse_counts, run_grid, BenchOptions, TimingOptions};
 use auvnav::filter::resampling::ResamplingScheme;
 use auvnav::filter::{FilterConfig, GpsMode};
 use auvnav::log::{read_estimates, write_estimates, MissionLog};
@@ -91,6 +92,41 @@ enum Command {
     Montecarlo(auvnav::study::cli::MontecarloArgs),
     /// Merge study folders (shards), write summary.md and the figures.
     Report(auvnav::study::cli::ReportArgs),
+    /// Time the particle-filter stages per particle-step over a grid of N
+    /// (headless); prints a table and writes the JSON of every (backend, N).
+    ///
+    /// A backend that cannot run (no GPU adapter) is recorded in the JSON
+    /// (`adapter.error`, `errors`) while the others run; the command then
+    /// exits non-zero.
+    Bench {
+        /// The filter: bootstrap (the only one benchmarked).
+        #[arg(long, default_value = "bootstrap")]
+        filter: String,
+        /// Particle counts, comma-separated (1e6 forms accepted).
+        #[arg(long, default_value = "1000,10000,100000,1000000")]
+        n: String,
+        /// Backends, comma-separated: cpu, gpu.
+        #[arg(long, default_value = "cpu,gpu")]
+        backend: String,
+        /// Rayon threads of the CPU path (default: rayon's, all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// IMU steps per timed propagate batch.
+        #[arg(long, default_value_t = 10)]
+        steps: usize,
+        /// Timed repeats per stage (median and minimum reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Least wall time of one repeat (ms).
+        #[arg(long, default_value_t = 200.0)]
+        sample_ms: f64,
+        /// JSON output file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No progress lines.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Score an estimate file (any tool's) against a log's truth; prints the summary JSON.
     Score {
         /// The mission log folder (with truth.csv).
@@ -179,6 +215,64 @@ fn fmt_opt(x: Option<f64>) -> String {
     x.map_or("-".into(), |v| format!("{v:.4}"))
 }
 
+#[allow(clippy::too_many_arguments)]
+fn cmd_bench(
+    filter: String,
+    n: String,
+    backend: String,
+    threads: Option<usize>,
+    steps: usize,
+    repeats: usize,
+    sample_ms: f64,
+    out: Option<PathBuf>,
+    quiet: bool,
+) -> Result<()> {
+    let opts = BenchOptions {
+        filter,
+        counts: parse_counts(&n)?,
+        backends: parse_backends(&backend)?,
+        threads,
+        steps,
+        timing: TimingOptions {
+            repeats,
+            sample_s: sample_ms / 1000.0,
+        },
+    };
+    opts.validate()?;
+    let report = run_grid(&opts, |r| {
+        if !quiet {
+            match &r.error {
+                Some(e) => eprintln!("bench: {} N={}: {e}", r.backend, r.n),
+                None => eprintln!(
+                    "bench: {} N={}: step {} ns per particle-step",
+                    r.backend,
+                    r.n,
+                    r.step_ns.map_or("-".into(), |v| format!("{v:.2}"))
+                ),
+            }
+        }
+    })?;
+    print!("{}", report.table());
+    if let Some(path) = &out {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        std::fs::write(path, report.to_json()? + "\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if report.failed() {
+        anyhow::bail!(
+            "bench: not everything asked for ran ({}){}",
+            report.errors.join("; "),
+            out.as_ref().map_or(String::new(), |p| format!(
+                "; what ran is in {}",
+                p.display()
+            ))
+        );
+    }
+    Ok(())
+}
+
 fn cmd_score(log_dir: PathBuf, estimate: PathBuf) -> Result<()> {
     let log = MissionLog::read(&log_dir)?;
     let truth = log
@@ -246,6 +340,19 @@ fn main() -> Result<()> {
             log, filter, particles, resampling, backend, gps, init, seed, config, rate, out, quiet,
         )?,
         Command::Score { log, estimate } => cmd_score(log, estimate)?,
+        Command::Bench {
+            filter,
+            n,
+            backend,
+            threads,
+            steps,
+            repeats,
+            sample_ms,
+            out,
+            quiet,
+        } => cmd_bench(
+            filter, n, backend, threads, steps, repeats, sample_ms, out, quiet,
+        )?,
         Command::Montecarlo(a) => auvnav::study::cli::run_montecarlo_cli(a)?,
         Command::Report(a) => auvnav::study::cli::run_report_cli(a)?,
     }

@@ -1,0 +1,382 @@
+//! The benchmark grid: the options of `auvnav bench` (parsed and checked
+//! here, so the CLI and other callers get the same errors), and
+//! [`run_grid`], which times every stage for every (backend, N) and
+//! collects a [`BenchReport`].
+//!
+//! A backend that cannot run (no GPU adapter, a population past the
+//! device's limits) does not stop the others: its error is kept in the
+//! report (`adapter.error`, the record's `error`, and `errors`), and
+//! [`BenchReport::failed`] tells the caller to exit non-zero after writing
+//! what was measured.
+
+use super::inputs::BenchInputs;
+use super::report::{AdapterJson, BenchRecord, BenchReport};
+use super::{measure, step_formula, Stage, StageRunner, Timing, TimingOptions};
+use crate::{Error, Result};
+
+/// A compute backend to time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    /// The rayon CPU path.
+    Cpu,
+    /// The wgpu path (hardware adapter, else the software adapter).
+    Gpu,
+}
+
+impl Backend {
+    /// The name used on the command line and in the JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Cpu => "cpu",
+            Backend::Gpu => "gpu",
+        }
+    }
+}
+
+/// What to benchmark.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchOptions {
+    /// The filter (only `bootstrap`).
+    pub filter: String,
+    /// Particle counts.
+    pub counts: Vec<usize>,
+    /// Backends, in order.
+    pub backends: Vec<Backend>,
+    /// Rayon threads of the CPU path (`None`: rayon's default pool).
+    pub threads: Option<usize>,
+    /// IMU steps per timed propagate batch.
+    pub steps: usize,
+    /// Samples and sample length.
+    pub timing: TimingOptions,
+}
+
+impl Default for BenchOptions {
+    fn default() -> Self {
+        BenchOptions {
+            filter: "bootstrap".into(),
+            counts: vec![1_000, 10_000, 100_000, 1_000_000],
+            backends: vec![Backend::Cpu, Backend::Gpu],
+            threads: None,
+            steps: 10,
+            timing: TimingOptions::default(),
+        }
+    }
+}
+
+/// The filters the CLI knows (`auvnav run --filter`).
+const KNOWN_FILTERS: [&str; 8] = [
+    "ekf",
+    "ukf",
+    "eskf",
+    "bootstrap",
+    "regularized",
+    "mcl",
+    "auxiliary",
+    "mapr",
+];
+
+/// Checks `--filter`: `bootstrap` is benchmarked; any other filter of the
+/// CLI is "not benchmarked"; anything else is unknown.
+pub fn check_filter(name: &str) -> Result<()> {
+    match name {
+        "bootstrap" => Ok(()),
+        f if KNOWN_FILTERS.contains(&f) => Err(Error::param(
+            "--filter",
+            format!("`{f}` is not benchmarked; accepted: bootstrap"),
+        )),
+        f => Err(Error::param(
+            "--filter",
+            format!(
+                "unknown filter `{f}`; accepted: bootstrap (known filters: {})",
+                KNOWN_FILTERS.join(", ")
+            ),
+        )),
+    }
+}
+
+/// Parses `--n`: a comma-separated list of particle counts, each a
+/// positive integer (`1000000`) or an integral power-of-ten form (`1e6`),
+/// at most 2^32 - 1 (the Philox counter's particle word).
+pub fn parse_counts(s: &str) -> Result<Vec<usize>> {
+    let bad = |item: &str| {
+        Error::param(
+            "--n",
+            format!(
+                "`{item}` is not a particle count; expected a comma-separated list of \
+                 integers in 1 ..= 4294967295, e.g. 1000,10000,1e6"
+            ),
+        )
+    };
+    let mut out = Vec::new();
+    for item in s.split(',').map(str::trim) {
+        let v = match item.parse::<u64>() {
+            Ok(v) => v,
+            Err(_) => match item.parse::<f64>() {
+                Ok(x) if x.is_finite() && x.fract() == 0.0 && x >= 1.0 && x <= u32::MAX as f64 => {
+                    x as u64
+                }
+                _ => return Err(bad(item)),
+            },
+        };
+        if v == 0 || v > u64::from(u32::MAX) {
+            return Err(bad(item));
+        }
+        out.push(v as usize);
+    }
+    Ok(out)
+}
+
+/// Parses `--backend`: a comma-separated list of `cpu` and `gpu`, no
+/// repeats.
+pub fn parse_backends(s: &str) -> Result<Vec<Backend>> {
+    let mut out = Vec::new();
+    for item in s.split(',').map(str::trim) {
+        let b = match item {
+            "cpu" => Backend::Cpu,
+            "gpu" => Backend::Gpu,
+            other => {
+                return Err(Error::param(
+                    "--backend",
+                    format!("`{other}` is not a backend; accepted: cpu, gpu (comma-separated, e.g. cpu,gpu)"),
+                ))
+            }
+        };
+        if out.contains(&b) {
+            return Err(Error::param("--backend", format!("`{item}` given twice")));
+        }
+        out.push(b);
+    }
+    Ok(out)
+}
+
+impl BenchOptions {
+    /// Checks the values that the parsers above do not.
+    pub fn validate(&self) -> Result<()> {
+        check_filter(&self.filter)?;
+        if self.counts.is_empty() {
+            return Err(Error::param("--n", "no particle count given"));
+        }
+        if self.backends.is_empty() {
+            return Err(Error::param(
+                "--backend",
+                "no backend given; accepted: cpu, gpu",
+            ));
+        }
+        if self.threads == Some(0) {
+            return Err(Error::param("--threads", "need at least 1 thread"));
+        }
+        if self.steps == 0 {
+            return Err(Error::param(
+                "--steps",
+                "need at least 1 IMU step per batch",
+            ));
+        }
+        if self.timing.repeats == 0 {
+            return Err(Error::param("--repeats", "need at least 1 repeat"));
+        }
+        if !(self.timing.sample_s.is_finite() && self.timing.sample_s >= 0.0) {
+            return Err(Error::param("--sample-ms", "need a finite time >= 0"));
+        }
+        Ok(())
+    }
+}
+
+fn put(t: Option<Timing>, median: &mut Option<f64>, min: &mut Option<f64>) -> Option<u64> {
+    *median = t.map(|t| t.median_ns);
+    *min = t.map(|t| t.min_ns);
+    t.map(|t| t.iters)
+}
+
+/// Times every stage of `r` into a record of `backend`.
+pub fn time_runner(
+    r: &mut dyn StageRunner,
+    backend: Backend,
+    inp: &BenchInputs,
+    opts: &BenchOptions,
+) -> Result<BenchRecord> {
+    let mut rec = BenchRecord::empty(backend.name(), r.n(), opts.steps);
+    for stage in Stage::ALL {
+        let t = measure(r, stage, &opts.timing)?;
+        let iters = match stage {
+            Stage::Propagate => put(t, &mut rec.propagate_ns, &mut rec.propagate_ns_min),
+            Stage::Weight => put(t, &mut rec.weight_ns, &mut rec.weight_ns_min),
+            Stage::WeightMix => put(t, &mut rec.weight_mix_ns, &mut rec.weight_mix_ns_min),
+            Stage::Resample => put(t, &mut rec.resample_ns, &mut rec.resample_ns_min),
+            Stage::SirStep => put(t, &mut rec.sir_step_ns, &mut rec.sir_step_ns_min),
+        };
+        if let Some(i) = iters {
+            rec.iters.insert(stage.name().to_string(), i);
+        }
+    }
+    let u = inp.rates.updates_per_imu_step;
+    rec.step_ns = step_formula(rec.propagate_ns, rec.weight_mix_ns, rec.resample_ns, u);
+    rec.step_ns_min = step_formula(
+        rec.propagate_ns_min,
+        rec.weight_mix_ns_min,
+        rec.resample_ns_min,
+        u,
+    );
+    Ok(rec)
+}
+
+/// `f` on `pool` (its threads serve every rayon call inside), or on the
+/// current pool.
+fn in_pool<R: Send>(pool: Option<&rayon::ThreadPool>, f: impl FnOnce() -> R + Send) -> R {
+    match pool {
+        Some(p) => p.install(f),
+        None => f(),
+    }
+}
+
+fn failed_record(backend: Backend, n: usize, steps: usize, e: &Error) -> BenchRecord {
+    let mut r = BenchRecord::empty(backend.name(), n, steps);
+    r.error = Some(e.to_string());
+    r
+}
+
+/// Runs the grid: every backend of `opts`, every N, every stage. `done` is
+/// called after each record (progress). Errors only on bad options or a
+/// thread pool that cannot be built; a backend's failure is kept in the
+/// report (see the module docs).
+pub fn run_grid(opts: &BenchOptions, mut done: impl FnMut(&BenchRecord)) -> Result<BenchReport> {
+    opts.validate()?;
+    let inp = BenchInputs::seed()?;
+    let pool = match opts.threads {
+        Some(t) => Some(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .map_err(|e| Error::param("--threads", format!("{t} threads: {e}")))?,
+        ),
+        None => None,
+    };
+    let threads = pool
+        .as_ref()
+        .map_or_else(rayon::current_num_threads, |p| p.current_num_threads());
+    let mut report = BenchReport::new(opts, inp.rates, threads);
+    for &backend in &opts.backends {
+        match backend {
+            Backend::Cpu => {
+                for &n in &opts.counts {
+                    let r = in_pool(pool.as_ref(), || {
+                        super::cpu::CpuBench::new(&inp, n, opts.steps)
+                            .and_then(|mut b| time_runner(&mut b, backend, &inp, opts))
+                    });
+                    let mut rec = r.unwrap_or_else(|e| failed_record(backend, n, opts.steps, &e));
+                    rec.threads = Some(threads);
+                    report.push(rec);
+                    if let Some(r) = report.records.last() {
+                        done(r);
+                    }
+                }
+            }
+            Backend::Gpu => run_gpu(&inp, opts, &mut report, &mut done),
+        }
+    }
+    Ok(report)
+}
+
+#[cfg(feature = "gpu")]
+fn run_gpu(
+    inp: &BenchInputs,
+    opts: &BenchOptions,
+    report: &mut BenchReport,
+    done: &mut dyn FnMut(&BenchRecord),
+) {
+    use crate::backend::gpu::Kernels;
+    let (ctx, k) = match Kernels::shared() {
+        Ok(x) => x,
+        Err(e) => {
+            let msg = format!("--backend gpu: no usable GPU adapter: {e}");
+            report.adapter = Some(AdapterJson::Missing { error: msg.clone() });
+            report.errors.push(msg);
+            return;
+        }
+    };
+    let a = ctx.adapter_info();
+    report.adapter = Some(AdapterJson::Found {
+        name: a.name.clone(),
+        device_type: a.device_type.clone(),
+        backend: a.backend.clone(),
+        driver: a.driver.clone(),
+        software: a.software,
+    });
+    for &n in &opts.counts {
+        let rec = super::gpu::GpuBench::new(ctx, k, inp, n, opts.steps)
+            .and_then(|mut b| time_runner(&mut b, Backend::Gpu, inp, opts));
+        let mut rec = rec.unwrap_or_else(|e| failed_record(Backend::Gpu, n, opts.steps, &e));
+        rec.adapter = Some(a.name.clone());
+        report.push(rec);
+        if let Some(r) = report.records.last() {
+            done(r);
+        }
+    }
+}
+
+#[cfg(not(feature = "gpu"))]
+fn run_gpu(
+    _inp: &BenchInputs,
+    _opts: &BenchOptions,
+    report: &mut BenchReport,
+    _done: &mut dyn FnMut(&BenchRecord),
+) {
+    let msg = "--backend gpu: auvnav was built without the `gpu` feature".to_string();
+    report.adapter = Some(AdapterJson::Missing { error: msg.clone() });
+    report.errors.push(msg);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn param_name(e: Error) -> String {
+        match e {
+            Error::Param { name, .. } => name,
+            other => panic!("not a parameter error: {other}"),
+        }
+    }
+
+    #[test]
+    fn counts_parse_lists_and_exponents() {
+        assert_eq!(
+            parse_counts("1000, 10000,1e5,1000000").expect("valid"),
+            vec![1000, 10_000, 100_000, 1_000_000]
+        );
+        for bad in [
+            "",
+            "0",
+            "-5",
+            "1.5",
+            "abc",
+            "1e10",
+            "4294967296",
+            "1000,,10",
+        ] {
+            assert_eq!(
+                param_name(parse_counts(bad).expect_err(bad)),
+                "--n",
+                "{bad}"
+            );
+        }
+    }
+
+    #[test]
+    fn backends_parse_and_reject() {
+        assert_eq!(
+            parse_backends("cpu,gpu").expect("valid"),
+            vec![Backend::Cpu, Backend::Gpu]
+        );
+        for bad in ["cuda", "cpu,cpu", "", "CPU"] {
+            assert_eq!(param_name(parse_backends(bad).expect_err(bad)), "--backend");
+        }
+    }
+
+    #[test]
+    fn only_bootstrap_is_benchmarked() {
+        assert!(check_filter("bootstrap").is_ok());
+        let e = check_filter("mapr").expect_err("mapr");
+        assert!(e.to_string().contains("not benchmarked"), "{e}");
+        let e = check_filter("kalman").expect_err("unknown");
+        assert!(e.to_string().contains("unknown filter"), "{e}");
+    }
+}
