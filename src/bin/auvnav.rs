@@ -243,12 +243,17 @@ fn cmd_bench(
         if !quiet {
             match &r.error {
                 Some(e) => eprintln!("bench: {} N={}: {e}", r.backend, r.n),
-                None => eprintln!(
-                    "bench: {} N={}: step {} ns per particle-step",
-                    r.backend,
-                    r.n,
-                    r.step_ns.map_or("-".into(), |v| format!("{v:.2}"))
-                ),
+                None => {
+                    let f = |x: Option<f64>| x.map_or("-".into(), |v| format!("{v:.2}"));
+                    eprintln!(
+                        "bench: {} N={}: propagate {}, resample {}, step {} ns per particle-step",
+                        r.backend,
+                        r.n,
+                        f(r.propagate_ns),
+                        f(r.resample_ns),
+                        f(r.step_ns)
+                    )
+                }
             }
         }
     })?;
