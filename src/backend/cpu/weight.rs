@@ -25,7 +25,9 @@ use super::store::{Particles, State, IP, IQ, IV};
 use super::{for_each_item, CHUNK};
 use crate::sensors::compass::{compass_h, compass_residual};
 use crate::sensors::depth::depth_h;
-use crate::sensors::dvl::{dvl_beam_velocities, DvlGeometry};
+#[cfg(doc)]
+use crate::sensors::dvl::dvl_beam_velocities;
+use crate::sensors::dvl::DvlGeometry;
 use crate::sensors::gps::{gps_fix_h, PseudorangeLinearisation};
 
 /// DVL beams, eq. (30).
@@ -124,10 +126,22 @@ fn quat(s: &State) -> Vector4<f32> {
     Vector4::new(s[IQ], s[IQ + 1], s[IQ + 2], s[IQ + 3])
 }
 
+/// DVL beam velocities (30) in f32, `b_i = (d_i0 v_0 + d_i1 v_1) + d_i2 v_2`
+/// with `d` rounded to f32: the values of
+/// [`dvl_beam_velocities`]`::<f32>` (a test checks they are bit-identical),
+/// without its per-call conversion of the matrix through nalgebra.
+#[inline(always)]
+pub fn dvl_beams_f32(geom: &DvlGeometry, v: &Vector3<f32>) -> Vector4<f32> {
+    let d = geom.matrix();
+    Vector4::from_fn(|i, _| {
+        (d[(i, 0)] as f32 * v[0] + d[(i, 1)] as f32 * v[1]) + d[(i, 2)] as f32 * v[2]
+    })
+}
+
 /// DVL log-likelihood of one particle.
 #[inline]
 pub fn dvl_log_likelihood(s: &State, m: &DvlInput) -> f32 {
-    let r = m.beams - dvl_beam_velocities(&m.geom, &vel(s));
+    let r = m.beams - dvl_beams_f32(&m.geom, &vel(s));
     -0.5 * m.inv_var * r.norm_squared()
 }
 
@@ -199,17 +213,68 @@ pub fn components(m: &WeightInput) -> std::ops::Range<usize> {
 }
 
 /// Stage `weight`: `logw[i] += log p(m | x_i)` for every particle, in
-/// parallel over chunks of [`CHUNK`].
+/// parallel over chunks of [`CHUNK`] (the value of each particle is
+/// [`log_likelihood`]'s; the measurement type is matched once per call, not
+/// per particle).
 pub fn weight(p: &Particles, logw: &mut [f32], m: &WeightInput) {
+    match m {
+        WeightInput::Dvl(d) => weigh_each(p, logw, m, |s| dvl_log_likelihood(s, d)),
+        WeightInput::Compass(c) => weigh_each(p, logw, m, |s| compass_log_likelihood(s, c)),
+        WeightInput::Fix(f) => weigh_each(p, logw, m, |s| fix_log_likelihood(s, f)),
+        WeightInput::Pseudorange(g) => weigh_each(p, logw, m, |s| pseudorange_log_likelihood(s, g)),
+        WeightInput::Depth(d) => weigh_each(p, logw, m, |s| depth_log_likelihood(s, d)),
+    }
+}
+
+/// `logw[i] += ll(x_i)` (NaN taken as `-inf`, as [`log_likelihood`] does),
+/// loading only the components `m` reads.
+#[inline(always)]
+fn weigh_each<F>(p: &Particles, logw: &mut [f32], m: &WeightInput, ll: F)
+where
+    F: Fn(&State) -> f32 + Sync,
+{
     let comps = components(m);
+    let cols: Vec<&[f32]> = comps.clone().map(|q| p.comp(q)).collect();
     for_each_item(logw.chunks_mut(CHUNK).enumerate().collect(), |(k, c)| {
         let start = k * CHUNK;
+        let cols: Vec<&[f32]> = cols.iter().map(|x| &x[start..start + c.len()]).collect();
         let mut s: State = [0.0; super::store::MAX_NX];
         for (j, lw) in c.iter_mut().enumerate() {
-            for q in comps.clone() {
-                s[q] = p.comp(q)[start + j];
+            for (q, col) in comps.clone().zip(&cols) {
+                s[q] = col[j];
             }
-            *lw += log_likelihood(&s, m);
+            let l = ll(&s);
+            *lw += if l.is_nan() { f32::NEG_INFINITY } else { l };
         }
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sensors::dvl::dvl_beam_velocities;
+
+    /// `dvl_beams_f32` gives exactly nalgebra's f32 product over a grid of
+    /// velocities and two geometries.
+    #[test]
+    fn dvl_beams_f32_is_bit_identical_to_the_generic_h() {
+        for (az, janus) in [
+            ([45.0, 135.0, 225.0, 315.0], 30.0),
+            ([10.0, 100.0, 200.0, 290.0], 25.0),
+        ] {
+            let g = DvlGeometry::new(az, janus).expect("geometry");
+            for k in 0..2000u32 {
+                let f = |a: u32| {
+                    ((k.wrapping_mul(2_654_435_761).wrapping_add(a) % 20001) as f32 - 10000.0)
+                        * 3.1e-4
+                };
+                let v = Vector3::new(f(1), f(7), f(13));
+                let a = dvl_beams_f32(&g, &v);
+                let b = dvl_beam_velocities::<f32>(&g, &v);
+                for i in 0..4 {
+                    assert_eq!(a[i].to_bits(), b[i].to_bits(), "beam {i} v {v:?}");
+                }
+            }
+        }
+    }
 }
