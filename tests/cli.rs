@@ -188,3 +188,66 @@ fn bad_input_is_reported() {
         "imu.csv:6:3",
     );
 }
+
+/// `--config` with a `[particle]` section drives the particle filter (its
+/// `particles` is used when `--particles` is not given) and summary.json
+/// carries the particle counters; a misspelt key names the file and line.
+#[test]
+fn particle_section_of_config_is_used() {
+    let tmp = tempfile::tempdir().unwrap();
+    let log = tmp.path().join("log");
+    ok(&auvnav(&[
+        "simulate",
+        "--scenario",
+        "quick",
+        "--quiet",
+        "--out",
+        log.to_str().unwrap(),
+    ]));
+    let cfg = tmp.path().join("pf.toml");
+    fs::write(
+        &cfg,
+        "[particle]\nparticles = 48\nresampling = \"stratified\"\n[particle.mapr]\nbeta = 0.2\n",
+    )
+    .unwrap();
+    let out = tmp.path().join("run");
+    ok(&auvnav(&[
+        "run",
+        "--log",
+        log.to_str().unwrap(),
+        "--filter",
+        "mapr",
+        "--init",
+        "truth",
+        "--backend",
+        "cpu",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["particles"], 48, "{summary}");
+    let counts = &summary["counts"];
+    assert!(counts["pf_updates"].as_u64().unwrap() > 1000, "{counts}");
+    assert!(counts["pf_replaced"].as_u64().unwrap() > 0, "{counts}");
+    assert!(counts.get("pf_resamples").is_some(), "{counts}");
+    let bad = tmp.path().join("bad.toml");
+    fs::write(&bad, "[particle]\nparticles = 48\nmodell = \"bias16\"\n").unwrap();
+    fails_with(
+        &auvnav(&[
+            "run",
+            "--log",
+            log.to_str().unwrap(),
+            "--filter",
+            "mapr",
+            "--config",
+            bad.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        "bad.toml:3:",
+    );
+}

@@ -531,6 +531,13 @@ pub trait Filter: Send {
     /// What the filter has counted so far.
     fn stats(&self) -> &FilterStats;
 
+    /// Counters particular to the particle filters (resamplings, injected
+    /// and replaced particles, all-zero weight sets, smallest N_eff); `None`
+    /// for the Kalman filters.
+    fn particle_stats(&self) -> Option<crate::filter::particle::ParticleStats> {
+        None
+    }
+
     /// The filter's whole state, so that [`Filter::restore`] on a filter of
     /// the same kind resumes with bit-identical estimates.
     fn snapshot(&self) -> Result<Snapshot>;

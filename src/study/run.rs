@@ -261,6 +261,13 @@ pub fn run_log(
     counts.insert("covariance_recoveries".into(), stats.covariance_recoveries);
     counts.insert("degeneracy_events".into(), stats.degeneracy_events);
     counts.insert("resets".into(), stats.resets);
+    if let Some(ps) = nav.filter().particle_stats() {
+        counts.insert("pf_updates".into(), ps.updates);
+        counts.insert("pf_resamples".into(), ps.resamples);
+        counts.insert("pf_injected".into(), ps.injected);
+        counts.insert("pf_replaced".into(), ps.replaced);
+        counts.insert("pf_all_zero".into(), ps.all_zero);
+    }
     counts.insert(
         "nonfinite_samples".into(),
         stats.nonfinite_samples + nstats.nonfinite,

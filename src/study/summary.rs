@@ -36,7 +36,9 @@ pub struct RunSummary {
     /// Events the filter reported (covariance recoveries, degeneracy, resets).
     pub events: Vec<String>,
     /// Counters: accepted updates per sensor, navigator counts, degeneracy
-    /// events.
+    /// events; for particle filters also `pf_updates`, `pf_resamples`,
+    /// `pf_injected`, `pf_replaced` and `pf_all_zero` (see
+    /// [`crate::filter::particle::ParticleStats`]).
     pub counts: BTreeMap<String, u64>,
 }
 

@@ -165,6 +165,10 @@ impl Filter for ParticleFilter {
         &self.core.stats
     }
 
+    fn particle_stats(&self) -> Option<ParticleStats> {
+        Some(self.core.pstats.clone())
+    }
+
     fn snapshot(&self) -> Result<Snapshot> {
         Snapshot::new(
             self.core.kind.name(),
