@@ -25,7 +25,7 @@ use auvnav::backend::cpu::weight::{
 use auvnav::backend::cpu::RngKey;
 use auvnav::backend::streams;
 use auvnav::filter::resampling::{
-    inclusive_scan, multinomial, stratified, systematic, ResamplingScheme, WeightError,
+    multinomial, stratified, systematic, ResamplingScheme, WeightError,
 };
 use auvnav::sensors::dvl::DvlGeometry;
 use auvnav::sensors::gps::PseudorangeLinearisation;
@@ -273,7 +273,10 @@ fn stages_are_bit_identical_for_one_and_two_threads() {
 
 /// The parallel, Philox-driven resamplers pick exactly the ancestors the
 /// sequential references of filter/resampling.rs pick from the same
-/// uniforms (N = 10^4, uneven weights).
+/// uniforms and the same CDF (N = 10^4, uneven weights). The CDF is the
+/// GPU-order multi-pass scan the CPU stage uses (`cpu::scan::segmented_scan`,
+/// bit-identical to `shaders/scan.wgsl`), not the sequential
+/// `inclusive_scan`, whose sums differ by rounding.
 #[test]
 fn parallel_resamplers_equal_the_references() {
     let n = 10_000;
@@ -281,7 +284,7 @@ fn parallel_resamplers_equal_the_references() {
         .map(|i| (1.5 * KEY.normals4(i as u32, 5, 0)[0]).exp())
         .collect();
     let mut cdf = vec![0.0f32; n];
-    inclusive_scan(&w, &mut cdf).unwrap();
+    auvnav::backend::cpu::scan::segmented_scan(&w, &mut cdf, n, 1);
     let step = 9;
     let u: Vec<f32> = (0..n)
         .map(|i| KEY.uniforms4(i as u32, step, streams::RESAMPLE)[0])

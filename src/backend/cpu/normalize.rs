@@ -3,14 +3,18 @@
 //! overflows and nothing is ever NaN.
 //!
 //! Passes: `max = tree_max(logw)` (NaNs skipped), `w_i = exp(logw_i - max)`
-//! (NaN -> 0), `sum = tree_sum(w)`, `w_i /= sum`, and the log-weights are
+//! (NaN -> 0) with [`exp_nonpositive`], the integer exp of
+//! `shaders/shared/expfix.wgsl` (so the shifted weights are the GPU's bit
+//! for bit), `sum = tree_sum(w)`, `w_i /= sum`, and the log-weights are
 //! rewritten as the logs of the normalised weights, `logw_i -= max + ln(sum)`
 //! (so they stay bounded above by 0 however many updates accumulate). The
 //! semantics are those of [`crate::filter::resampling::normalize_log_weights`]
 //! (its sequential reference); only the summation order differs (the tree of
-//! [`super::estimate`]).
+//! [`super::estimate`], which is the GPU's reduction tree) and the exp (the
+//! shader's, about 1.5 ulp from the exact one).
 
 use super::estimate::{tree_max, tree_sum};
+use super::reduce::exp_nonpositive;
 use super::{for_each_item, map_items, CHUNK};
 use crate::filter::resampling::{LogWeightSummary, WeightError};
 
@@ -58,7 +62,7 @@ pub fn normalize(
         w.chunks_mut(CHUNK).zip(logw.chunks(CHUNK)).collect(),
         |(wc, lc)| {
             for (x, &l) in wc.iter_mut().zip(lc) {
-                *x = if l.is_nan() { 0.0 } else { (l - max).exp() };
+                *x = if l.is_nan() { 0.0 } else { exp_nonpositive(l - max) };
             }
         },
     );

@@ -3,9 +3,9 @@
 //! uniforms drawn from Philox (`(slot, step, streams::RESAMPLE)`; systematic
 //! uses slot 0's), so the CPU and GPU choose the same ancestors.
 //!
-//! The CDF is the inclusive scan of the weights
-//! ([`crate::filter::resampling::inclusive_scan`], sequential, until the GPU
-//! helper's multi-pass scan twin lands). Systematic, stratified and
+//! The CDF is the inclusive scan of the weights in the GPU's order
+//! ([`super::scan::segmented_scan`], the twin of `shaders/scan.wgsl`, so
+//! the CPU and GPU search the same CDF bit for bit). Systematic, stratified and
 //! multinomial then search it for every slot independently, in parallel over
 //! chunks, with exactly the position arithmetic and probe sequence of
 //! [`crate::filter::resampling`] (same answers bit for bit, tested); residual
@@ -14,10 +14,11 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::scan::segmented_scan;
 use super::{for_each_item, map_items, RngKey, CHUNK};
 use crate::backend::streams;
 use crate::filter::resampling::{
-    inclusive_scan, metropolis, metropolis_iterations, residual, uniform_index, ResamplingScheme,
+    metropolis, metropolis_iterations, residual, uniform_index, ResamplingScheme,
 };
 use crate::{Error, Result};
 
@@ -114,7 +115,8 @@ pub fn resample(
         | ResamplingScheme::Stratified
         | ResamplingScheme::Multinomial => {
             scratch.cdf.resize(n, 0.0);
-            let total = inclusive_scan(w, &mut scratch.cdf)?;
+            segmented_scan(w, &mut scratch.cdf, n, 1);
+            let total = scratch.cdf[n - 1];
             if !(total > 0.0 && total.is_finite()) {
                 return Err(Error::param(
                     "weights",

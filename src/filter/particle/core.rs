@@ -6,7 +6,12 @@
 //!
 //! The step counter `step` (Philox counter word 1) advances once per IMU
 //! step and once per random stage of an update, so no two draws share a
-//! counter; step 0 is the initial population.
+//! counter; step 0 is the initial population. Each measurement update
+//! reserves a block of [`UPDATE_STEPS`] values (`base + 1 ..`, its stages
+//! take them in order, the unused rest is skipped), so the step after an
+//! update does not depend on what the update decided (resample or not):
+//! the GPU filter, which decides on the device, numbers its IMU steps on
+//! the host without reading anything back.
 
 use nalgebra::{Matrix3, SMatrix, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
@@ -27,6 +32,10 @@ use crate::filter::config::FilterConfig;
 use crate::filter::init::InitialState;
 use crate::log::{ImuRow, MissionMeta};
 use crate::{Error, Result};
+
+/// Step-counter values reserved by every measurement update (see the
+/// module docs); no filter's update uses more than 4.
+pub const UPDATE_STEPS: u32 = 16;
 
 /// Counters particular to the particle filters (beside [`FilterStats`]).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -183,6 +192,21 @@ impl ParticleCore {
         };
         core.set_anchor();
         Ok(core)
+    }
+
+    /// Starts a measurement update: returns the block's base (the step
+    /// before its first value); [`ParticleCore::end_update`] skips the
+    /// block's unused values.
+    pub fn begin_update(&self) -> u32 {
+        self.step
+    }
+
+    /// Ends the update begun at `base`: the counter moves to
+    /// `base + UPDATE_STEPS` (or stays, if the update used more).
+    pub fn end_update(&mut self, base: u32) {
+        if self.step.wrapping_sub(base) < UPDATE_STEPS {
+            self.step = base.wrapping_add(UPDATE_STEPS);
+        }
     }
 
     /// The next step counter value.

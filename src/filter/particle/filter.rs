@@ -107,6 +107,7 @@ impl ParticleFilter {
             Ok(x) => x,
             Err(reason) => return Ok(UpdateOutcome::Skipped { sensor, reason }),
         };
+        let base = core.begin_update();
         let staged = if core.kind == ParticleKind::Auxiliary {
             auxiliary::update(core, &inp)?
         } else {
@@ -127,6 +128,7 @@ impl ParticleFilter {
                 mapr::after_weight(core, ess, degenerate, all_zero, pin.as_ref())?
             }
         }
+        core.end_update(base);
         core.recenter();
         core.set_anchor();
         core.pstats.updates += 1;
