@@ -11,6 +11,7 @@
 //#import layout
 //#import rng
 //#import streams
+//#import attitude
 
 @group(0) @binding(0) var<uniform> params: KernelParams;
 @group(0) @binding(1) var<storage, read> steps: array<ImuStep>;
@@ -23,16 +24,6 @@ const IP: u32 = 3u;
 const IQ: u32 = 6u;
 const IBG: u32 = 10u;
 const IBA: u32 = 13u;
-
-// q / |q| (14), identity for a zero or non-finite norm (propagate::quat_unit).
-fn quat_unit(q: vec4<f32>) -> vec4<f32> {
-    let n2 = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w;
-    if n2 > 0.0 && n2 < 3.4e38 {
-        let inv = 1.0 / sqrt(n2);
-        return vec4<f32>(q.x * inv, q.y * inv, q.z * inv, q.w * inv);
-    }
-    return vec4<f32>(1.0, 0.0, 0.0, 0.0);
-}
 
 // Rows of R(q), eq. (15) (propagate::rot_rows).
 struct Rows {

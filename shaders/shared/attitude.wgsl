@@ -63,3 +63,58 @@ fn quat_from_rotvec(rv: vec3<f32>) -> vec4<f32> {
     let s = sin(half) / angle;
     return vec4<f32>(cos(half), rv * s);
 }
+
+// Angle wrapped into (-pi, pi] (attitude::wrap_angle; WGSL's float % is
+// x - y trunc(x / y), Rust's fmod, the same for the |x| < 2 pi it meets).
+fn wrap_angle(a: f32) -> f32 {
+    let two_pi = 6.28318530717958647692;
+    let pi = 3.14159265358979323846;
+    var x = a % two_pi;
+    if x > pi {
+        x -= two_pi;
+    } else if x <= -pi {
+        x += two_pi;
+    }
+    return x;
+}
+
+// zyx Euler angles (roll, pitch, yaw) of a unit quaternion
+// (attitude::euler_from_quat): pitch in [-pi/2, pi/2].
+fn euler_from_quat(q: vec4<f32>) -> vec3<f32> {
+    let w = q.x;
+    let x = q.y;
+    let y = q.z;
+    let z = q.w;
+    let phi = atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y));
+    let s = min(max(2.0 * (w * y - z * x), -1.0), 1.0);
+    let theta = asin(s);
+    let psi = atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z));
+    return vec3<f32>(phi, theta, psi);
+}
+
+// Unit quaternion of zyx Euler angles (attitude::quat_from_euler).
+fn quat_from_euler(phi: f32, theta: f32, psi: f32) -> vec4<f32> {
+    let sf = sin(phi * 0.5);
+    let cf = cos(phi * 0.5);
+    let st = sin(theta * 0.5);
+    let ct = cos(theta * 0.5);
+    let sp = sin(psi * 0.5);
+    let cp = cos(psi * 0.5);
+    return vec4<f32>(
+        cf * ct * cp + sf * st * sp,
+        sf * ct * cp - cf * st * sp,
+        cf * st * cp + sf * ct * sp,
+        cf * ct * sp - sf * st * cp,
+    );
+}
+
+// q / |q| (14), identity for a zero or non-finite norm (backend::cpu::propagate::quat_unit; used by
+// propagate, jitter and mapr).
+fn quat_unit(q: vec4<f32>) -> vec4<f32> {
+    let n2 = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w;
+    if n2 > 0.0 && n2 < 3.4e38 {
+        let inv = 1.0 / sqrt(n2);
+        return vec4<f32>(q.x * inv, q.y * inv, q.z * inv, q.w * inv);
+    }
+    return vec4<f32>(1.0, 0.0, 0.0, 0.0);
+}

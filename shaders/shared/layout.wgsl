@@ -49,7 +49,9 @@ struct KernelParams {
     stride: u32,
     // Resample a filter when its N_eff < ess_frac * N (above 1: always).
     ess_frac: f32,
-    pad1: u32,
+    // A scalar some kernels take: decide's collapse_ess (particles);
+    // reset_weights' log-weight after a resampling (0 by default).
+    scalar: f32,
     pad2: u32,
 }
 
@@ -90,6 +92,54 @@ struct PropagateParams {
     pad0: u32,
     pad1: u32,
     pad2: u32,
+}
+
+// One measurement for the weight kernels, per filter (layout::WeightParams,
+// 512 bytes; a storage array indexed by filter). The fields per type:
+//   DVL:          a = beams (m/s), b.x = 1/sigma^2, rows[i].xyz = row i of D (30)
+//   compass:      a = (roll, pitch, 1/s_tilt^2, 1/s_field^2), b.xyz = field
+//                 (body), c.xyz = Earth field (NED)
+//   GPS fix:      a.xyz = z - p_ref (m, NED), b.xyz = 1/sigma^2 per axis
+//   depth:        a.x = z - p_ref.z (m), a.y = 1/sigma^2
+//   pseudo-range: a.x = 1/sigma^2, n_sats satellites, satellite s in
+//                 sats[2 s] = (los_unit.xyz, 1/r0) and
+//                 sats[2 s + 1] = (ref_pos.xyz, reduced_pr)
+struct WeightParams {
+    kind: u32,
+    n_sats: u32,
+    pad0: u32,
+    pad1: u32,
+    a: vec4<f32>,
+    b: vec4<f32>,
+    c: vec4<f32>,
+    rows: array<vec4<f32>, 4>,
+    sats: array<vec4<f32>, 24>,
+}
+
+// A particle move for one filter (layout::MoveKernel, 1072 bytes, a
+// storage array indexed by filter): the regularisation kernel (74) as the
+// lower-triangular factor `l` (row-major 15 x 15 in 57 vec4, l[a * 15 + b])
+// of dimension n_err (9 or 15), its Liu-West shrinkage towards `mean`
+// (16 state values in 4 vec4), and for MAPR the replacement count, the
+// fraction beta of measurement draws, the replacements' log-weight and the
+// pinned sub-state: pin 0 none, 1 position (pin_a.xyz mean, pin_b.xyz
+// sigma), 2 body velocity (pin_a.xyz mean, pin_b/c/d.xyz rows of the
+// Cholesky factor), 3 attitude (pin_a.xyz zyx Euler, pin_b.xyz sigmas).
+struct MoveKernel {
+    n_err: u32,
+    count: u32,
+    pin: u32,
+    pad0: u32,
+    beta: f32,
+    new_log_weight: f32,
+    shrink: f32,
+    pad1: f32,
+    pin_a: vec4<f32>,
+    pin_b: vec4<f32>,
+    pin_c: vec4<f32>,
+    pin_d: vec4<f32>,
+    mean: array<vec4<f32>, 4>,
+    l: array<vec4<f32>, 57>,
 }
 
 // Linear workgroup index of a 1-D or 2-D dispatch grid.

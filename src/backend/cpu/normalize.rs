@@ -62,7 +62,11 @@ pub fn normalize(
         w.chunks_mut(CHUNK).zip(logw.chunks(CHUNK)).collect(),
         |(wc, lc)| {
             for (x, &l) in wc.iter_mut().zip(lc) {
-                *x = if l.is_nan() { 0.0 } else { exp_nonpositive(l - max) };
+                *x = if l.is_nan() {
+                    0.0
+                } else {
+                    exp_nonpositive(l - max)
+                };
             }
         },
     );

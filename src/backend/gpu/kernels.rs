@@ -52,13 +52,33 @@ pub enum KernelId {
     Gather,
     /// `resample.wgsl::reset_weights`.
     ResetWeights,
+    /// `weight.wgsl::weight_dvl`.
+    WeightDvl,
+    /// `weight.wgsl::weight_compass`.
+    WeightCompass,
+    /// `weight.wgsl::weight_fix`.
+    WeightFix,
+    /// `weight.wgsl::weight_depth`.
+    WeightDepth,
+    /// `weight.wgsl::weight_pseudorange`.
+    WeightPseudorange,
+    /// `normalize.wgsl::normalize_weights`.
+    NormalizeWeights,
+    /// `normalize.wgsl::decide`.
+    Decide,
+    /// `normalize.wgsl::after_resample`.
+    AfterResample,
+    /// `jitter.wgsl::jitter`.
+    Jitter,
+    /// `jitter.wgsl::shift_positions`.
+    ShiftPositions,
 }
 
 use Access::{Read as R, ReadWrite as W, Uniform as U};
 
 impl KernelId {
     /// Every kernel, in [`Kernels`] order.
-    pub const ALL: [KernelId; 19] = [
+    pub const ALL: [KernelId; 29] = [
         KernelId::PhiloxWords,
         KernelId::PhiloxNormals,
         KernelId::Propagate,
@@ -78,6 +98,16 @@ impl KernelId {
         KernelId::Metropolis,
         KernelId::Gather,
         KernelId::ResetWeights,
+        KernelId::WeightDvl,
+        KernelId::WeightCompass,
+        KernelId::WeightFix,
+        KernelId::WeightDepth,
+        KernelId::WeightPseudorange,
+        KernelId::NormalizeWeights,
+        KernelId::Decide,
+        KernelId::AfterResample,
+        KernelId::Jitter,
+        KernelId::ShiftPositions,
     ];
 
     /// (shader file, entry point, bindings after the params uniform).
@@ -102,6 +132,20 @@ impl KernelId {
             KernelId::Metropolis => ("resample", "metropolis", &[(1, R), (6, R), (2, W)]),
             KernelId::Gather => ("resample", "gather", &[(3, R), (4, R), (5, W)]),
             KernelId::ResetWeights => ("resample", "reset_weights", &[(6, R), (7, W)]),
+            KernelId::WeightDvl => ("weight", "weight_dvl", &[(1, R), (2, R), (3, W)]),
+            KernelId::WeightCompass => ("weight", "weight_compass", &[(1, R), (2, R), (3, W)]),
+            KernelId::WeightFix => ("weight", "weight_fix", &[(1, R), (2, R), (3, W)]),
+            KernelId::WeightDepth => ("weight", "weight_depth", &[(1, R), (2, R), (3, W)]),
+            KernelId::WeightPseudorange => {
+                ("weight", "weight_pseudorange", &[(1, R), (2, R), (3, W)])
+            }
+            KernelId::NormalizeWeights => {
+                ("normalize", "normalize_weights", &[(1, R), (2, W), (3, W)])
+            }
+            KernelId::Decide => ("normalize", "decide", &[(1, R), (4, W), (5, W)]),
+            KernelId::AfterResample => ("normalize", "after_resample", &[(2, W), (3, W), (4, W)]),
+            KernelId::Jitter => ("jitter", "jitter", &[(1, R), (2, W), (3, R)]),
+            KernelId::ShiftPositions => ("jitter", "shift_positions", &[(2, W), (4, R)]),
         }
     }
 

@@ -7,6 +7,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
+use crate::backend::cpu::weight::WeightInput;
 use crate::{Error, Result};
 
 /// Invocations per workgroup, every kernel (`WG` in layout.wgsl).
@@ -140,8 +141,11 @@ pub struct KernelParams {
     /// Resample a filter when its `N_eff < ess_frac * N` (above 1: always;
     /// the decision is taken on the device, no round trip).
     pub ess_frac: f32,
+    /// A scalar some kernels take (`decide`: `collapse_ess` in particles;
+    /// `reset_weights`: the log-weight after a resampling, 0 by default).
+    pub scalar: f32,
     /// Padding to 64 bytes.
-    pub pad: [u32; 2],
+    pub pad: u32,
 }
 
 impl KernelParams {
@@ -168,6 +172,179 @@ pub struct WeightStats {
     pub sum_sq: f32,
     /// Effective sample size, eq. (70), in particles.
     pub n_eff: f32,
+}
+
+/// Largest number of satellites a [`WeightParams`] holds (the epoch
+/// selection's `MAX_SATS`).
+pub const WEIGHT_MAX_SATS: usize = 12;
+
+/// One measurement for `shaders/weight.wgsl`, per filter (`WeightParams`
+/// in layout.wgsl, 512 bytes, a storage array indexed by filter; the
+/// fields per measurement type are listed there). Built from the CPU
+/// stage's [`WeightInput`] by [`WeightParams::from_input`], so both paths
+/// weigh the same f32 numbers.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct WeightParams {
+    /// Measurement type: 0 DVL, 1 compass, 2 fix, 3 depth, 4 pseudo-range.
+    pub kind: u32,
+    /// Satellites in `sats` (pseudo-ranges).
+    pub n_sats: u32,
+    /// Padding.
+    pub pad: [u32; 2],
+    /// First parameter vector.
+    pub a: [f32; 4],
+    /// Second parameter vector.
+    pub b: [f32; 4],
+    /// Third parameter vector.
+    pub c: [f32; 4],
+    /// DVL beam matrix D (30), rows (m/s per m/s).
+    pub rows: [[f32; 4]; 4],
+    /// Satellites: `(los_unit, 1/r0)`, `(ref_pos, reduced_pr)` each.
+    pub sats: [[f32; 4]; 2 * WEIGHT_MAX_SATS],
+}
+
+impl Default for WeightParams {
+    fn default() -> Self {
+        Zeroable::zeroed()
+    }
+}
+
+impl WeightParams {
+    /// The kernel's view of `m` (f32 numbers exactly as the CPU stage
+    /// uses them). Errors on more than [`WEIGHT_MAX_SATS`] satellites.
+    pub fn from_input(m: &WeightInput) -> Result<WeightParams> {
+        let mut p = WeightParams::default();
+        match m {
+            WeightInput::Dvl(d) => {
+                p.kind = 0;
+                p.a = [d.beams[0], d.beams[1], d.beams[2], d.beams[3]];
+                p.b[0] = d.inv_var;
+                let dm = d.geom.matrix();
+                for i in 0..4 {
+                    for k in 0..3 {
+                        p.rows[i][k] = dm[(i, k)] as f32;
+                    }
+                }
+            }
+            WeightInput::Compass(c) => {
+                p.kind = 1;
+                p.a = [c.roll, c.pitch, c.inv_var_tilt, c.inv_var_field];
+                p.b = [c.field[0], c.field[1], c.field[2], 0.0];
+                p.c = [c.b_ned[0], c.b_ned[1], c.b_ned[2], 0.0];
+            }
+            WeightInput::Fix(f) => {
+                p.kind = 2;
+                p.a = [f.z_rel[0], f.z_rel[1], f.z_rel[2], 0.0];
+                p.b = [f.inv_var[0], f.inv_var[1], f.inv_var[2], 0.0];
+            }
+            WeightInput::Depth(d) => {
+                p.kind = 3;
+                p.a = [d.z_rel, d.inv_var, 0.0, 0.0];
+            }
+            WeightInput::Pseudorange(g) => {
+                p.kind = 4;
+                if g.sats.len() > WEIGHT_MAX_SATS {
+                    return Err(Error::param(
+                        "gps",
+                        format!(
+                            "{} satellites in one epoch; the GPU weight kernel takes at most {}",
+                            g.sats.len(),
+                            WEIGHT_MAX_SATS
+                        ),
+                    ));
+                }
+                p.n_sats = g.sats.len() as u32;
+                p.a[0] = g.inv_var;
+                for (s, lin) in g.sats.iter().enumerate() {
+                    let l = lin.los_unit;
+                    let r = lin.ref_pos;
+                    p.sats[2 * s] = [l[0], l[1], l[2], lin.inv_ref_range];
+                    p.sats[2 * s + 1] = [r[0], r[1], r[2], lin.reduced_pr];
+                }
+            }
+        }
+        Ok(p)
+    }
+}
+
+/// A particle move for one filter (`MoveKernel` in layout.wgsl, 1072
+/// bytes, a storage array indexed by filter): the regularisation kernel
+/// (74) of [`crate::backend::cpu::jitter::Kernel`] (its factor `l`,
+/// shrinkage and mean) and, for MAPR, the replacement count, `beta`, the
+/// replacements' log-weight and the pinned sub-state of
+/// [`crate::backend::cpu::inject::Pinned`].
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct MoveKernel {
+    /// Error-space dimension (9 or 15).
+    pub n_err: u32,
+    /// MAPR: replacements this step.
+    pub count: u32,
+    /// Pinned sub-state: 0 none, 1 position, 2 velocity, 3 attitude.
+    pub pin: u32,
+    /// Padding.
+    pub pad0: u32,
+    /// MAPR: fraction of measurement draws.
+    pub beta: f32,
+    /// MAPR: log-weight of every replacement.
+    pub new_log_weight: f32,
+    /// Liu-West shrinkage (0: none).
+    pub shrink: f32,
+    /// Padding.
+    pub pad1: f32,
+    /// Pin mean (position m / velocity m/s / zyx Euler rad).
+    pub pin_a: [f32; 4],
+    /// Pin sigmas, or row 0 of the velocity factor.
+    pub pin_b: [f32; 4],
+    /// Row 1 of the velocity factor.
+    pub pin_c: [f32; 4],
+    /// Row 2 of the velocity factor.
+    pub pin_d: [f32; 4],
+    /// The shrinkage's centre (16 state values).
+    pub mean: [f32; 16],
+    /// The factor `L`, row-major 15 x 15 (`l[a * 15 + b]`), padded to 228.
+    pub l: [f32; 228],
+}
+
+impl MoveKernel {
+    /// The kernel's view of a CPU [`crate::backend::cpu::jitter::Kernel`]
+    /// (no pin, no replacements).
+    pub fn from_kernel(k: &crate::backend::cpu::jitter::Kernel) -> MoveKernel {
+        let mut m: MoveKernel = Zeroable::zeroed();
+        m.n_err = k.n_err as u32;
+        m.shrink = k.shrink;
+        m.mean = k.mean;
+        m.l[..225].copy_from_slice(&k.l);
+        m
+    }
+
+    /// The same with the pinned sub-state `pin`.
+    pub fn with_pin(mut self, pin: Option<&crate::backend::cpu::inject::Pinned>) -> MoveKernel {
+        use crate::backend::cpu::inject::Pinned;
+        let v3 = |v: &[f32; 3]| [v[0], v[1], v[2], 0.0];
+        match pin {
+            None => self.pin = 0,
+            Some(Pinned::Position { mean, sigma }) => {
+                self.pin = 1;
+                self.pin_a = v3(mean);
+                self.pin_b = v3(sigma);
+            }
+            Some(Pinned::Velocity { mean, chol }) => {
+                self.pin = 2;
+                self.pin_a = v3(mean);
+                self.pin_b = v3(&chol[0]);
+                self.pin_c = v3(&chol[1]);
+                self.pin_d = v3(&chol[2]);
+            }
+            Some(Pinned::Attitude { euler, sigma }) => {
+                self.pin = 3;
+                self.pin_a = v3(euler);
+                self.pin_b = v3(sigma);
+            }
+        }
+        self
+    }
 }
 
 /// One IMU step of a propagation batch (`ImuStep` in layout.wgsl): the CPU
@@ -207,6 +384,11 @@ mod tests {
         assert_eq!(std::mem::size_of::<WeightStats>(), 16);
         assert_eq!(std::mem::size_of::<ImuStep>(), 64);
         assert_eq!(std::mem::size_of::<PropagateParams>(), 32);
+        assert_eq!(std::mem::size_of::<WeightParams>(), 512);
+        assert_eq!(std::mem::offset_of!(WeightParams, rows), 64);
+        assert_eq!(std::mem::size_of::<MoveKernel>(), 1072);
+        assert_eq!(std::mem::offset_of!(MoveKernel, mean), 96);
+        assert_eq!(std::mem::offset_of!(MoveKernel, l), 160);
         // WGSL places ImuStep's fields at 0, 12, 16, 28, 32, 48 (vec3 is
         // 16-aligned and 12 long, so a scalar fits after it).
         assert_eq!(std::mem::offset_of!(ImuStep, dt), 12);
@@ -222,6 +404,8 @@ mod tests {
             ("WeightStats", 4),
             ("ImuStep", 6),
             ("PropagateParams", 8),
+            ("WeightParams", 9),
+            ("MoveKernel", 14),
         ] {
             let start = wgsl
                 .find(&format!("struct {name} {{"))

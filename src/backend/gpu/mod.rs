@@ -12,6 +12,7 @@ pub mod reduce;
 pub mod resample;
 pub mod scan;
 pub mod shaders;
+pub mod weight;
 
 pub use adapter::{gpu_or_skip, AdapterPreference, AdapterReport, GpuLimits, TransferCounts};
 pub use context::GpuContext;

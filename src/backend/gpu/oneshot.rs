@@ -10,6 +10,8 @@ use super::propagate::Propagate;
 use super::reduce::{Moments, ReduceOp, Reduction, WeightChain};
 use super::resample::{Gather, Resample, ALWAYS};
 use super::scan::Scan;
+use super::weight::Weight;
+use crate::backend::cpu::weight::WeightInput;
 use crate::filter::resampling::ResamplingScheme;
 use crate::{Error, Result};
 
@@ -221,5 +223,29 @@ impl<'a> GpuOps<'a> {
         let mut rec = self.ctx.recorder();
         plan.record(self.ctx, self.k, &mut rec)?;
         self.ctx.submit_and_read(rec, &buf, 0, state.len() as u64)
+    }
+
+    /// `logw` (segments of `n`) plus the log-likelihood of `inputs[b]` for
+    /// the particles of segment `b` of `state` (`components` rows of
+    /// `logw.len()`), as the weight kernel computes it.
+    pub fn weight(
+        &self,
+        state: &[f32],
+        logw: &[f32],
+        n: u32,
+        components: u32,
+        inputs: &[WeightInput],
+    ) -> Result<Vec<f32>> {
+        let segments = segments_of(logw.len(), n)?;
+        if state.len() != logw.len() * components as usize {
+            return Err(Error::param("state", "state of the wrong length"));
+        }
+        let xb = self.ctx.storage_from("state", state)?;
+        let lb = self.ctx.storage_from("log-weights", logw)?;
+        let mut plan = Weight::new(self.ctx, self.k, &xb, &lb, n, segments)?;
+        plan.set(self.ctx, inputs)?;
+        let mut rec = self.ctx.recorder();
+        plan.record(self.ctx, self.k, &mut rec)?;
+        self.ctx.submit_and_read(rec, &lb, 0, logw.len() as u64)
     }
 }

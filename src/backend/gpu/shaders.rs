@@ -1,7 +1,7 @@
 //! The WGSL sources and the tiny expander that stands in for `#include`.
 //!
 //! A kernel file names the shared modules it needs on lines of the form
-//! `//#import NAME` (NAME one of [`SHARED`]: `layout`, `rng`, `attitude`, `expfix`, `streams`);
+//! `//#import NAME` (NAME one of [`SHARED`]: `layout`, `rng`, `attitude`, `expfix`, `streams`, `moves`);
 //! [`expand`] replaces each such line by the module's text, recursively, each
 //! module once (a second import of the same module is dropped), so the
 //! shared Philox and quaternion code is written once and compiled into every
@@ -29,6 +29,7 @@ pub const SHARED: &[(&str, &str)] = &[
         "streams",
         include_str!("../../../shaders/shared/streams.wgsl"),
     ),
+    ("moves", include_str!("../../../shaders/shared/moves.wgsl")),
 ];
 
 /// Kernel files under `shaders/`, by stage name (the file stem, the CPU
@@ -42,6 +43,9 @@ pub const KERNELS: &[(&str, &str)] = &[
     ("reduce", include_str!("../../../shaders/reduce.wgsl")),
     ("scan", include_str!("../../../shaders/scan.wgsl")),
     ("resample", include_str!("../../../shaders/resample.wgsl")),
+    ("weight", include_str!("../../../shaders/weight.wgsl")),
+    ("normalize", include_str!("../../../shaders/normalize.wgsl")),
+    ("jitter", include_str!("../../../shaders/jitter.wgsl")),
 ];
 
 const IMPORT: &str = "//#import ";

@@ -1,0 +1,130 @@
+// Particle moves shared by jitter.wgsl and mapr.wgsl: the regularisation
+// kernel draw (74) and the likelihood draw of a pinned sub-state (75), on a
+// particle held in a function-local array of 16 state values.
+// Twins: backend::cpu::jitter::jitter_particle and
+// backend::cpu::inject::inject_particle (same draws: Philox counters
+// (particle, step, STREAM_JITTER + 0..4) and (particle, step, STREAM_INJECT),
+// same operations in the same order).
+//#import layout
+//#import rng
+//#import streams
+//#import attitude
+
+const MV_IV: u32 = 0u;
+const MV_IP: u32 = 3u;
+const MV_IQ: u32 = 6u;
+const MV_IBG: u32 = 10u;
+
+// Element i of the kernel's factor and of its mean (arrays need a memory
+// view to be indexed at run time, hence the pointer).
+fn mv_l(k: ptr<function, MoveKernel>, i: u32) -> f32 {
+    return (*k).l[i / 4u][i % 4u];
+}
+
+fn mv_mean(k: ptr<function, MoveKernel>, i: u32) -> f32 {
+    return (*k).mean[i / 4u][i % 4u];
+}
+
+// estimate::quat_conj_mul: q_a^-1 (x) q_b.
+fn quat_conj_mul(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
+    return vec4<f32>(
+        a.x * b.x + a.y * b.y + a.z * b.z + a.w * b.w,
+        a.x * b.y - a.y * b.x - a.z * b.w + a.w * b.z,
+        a.x * b.z + a.y * b.w - a.z * b.x - a.w * b.y,
+        a.x * b.w - a.y * b.z + a.z * b.y - a.w * b.x,
+    );
+}
+
+// jitter::jitter_particle: s <- s (+) L eps, shrunk towards the mean first.
+fn jitter_particle(s: ptr<function, array<f32, 16>>, particle: u32, step: u32, key: vec2<u32>, kernel: MoveKernel) {
+    var k = kernel;
+    var eps: array<f32, 16>;
+    for (var c = 0u; c < 4u; c++) {
+        let z = normals4(key, particle, step, STREAM_JITTER + c);
+        eps[4u * c] = z.x;
+        eps[4u * c + 1u] = z.y;
+        eps[4u * c + 2u] = z.z;
+        eps[4u * c + 3u] = z.w;
+    }
+    var e: array<f32, 15>;
+    for (var a = 0u; a < 15u; a++) {
+        e[a] = 0.0;
+    }
+    if k.shrink > 0.0 {
+        // estimate::error_vector about the kernel's mean
+        var d: array<f32, 15>;
+        for (var c = 0u; c < 6u; c++) {
+            d[c] = (*s)[MV_IV + c] - mv_mean(&k, MV_IV + c);
+        }
+        let qm = vec4<f32>(mv_mean(&k, MV_IQ), mv_mean(&k, MV_IQ + 1u), mv_mean(&k, MV_IQ + 2u), mv_mean(&k, MV_IQ + 3u));
+        let qi = vec4<f32>((*s)[MV_IQ], (*s)[MV_IQ + 1u], (*s)[MV_IQ + 2u], (*s)[MV_IQ + 3u]);
+        let dq = quat_conj_mul(qm, qi);
+        var sgn = 2.0;
+        if dq.x < 0.0 {
+            sgn = -2.0;
+        }
+        d[6] = sgn * dq.y;
+        d[7] = sgn * dq.z;
+        d[8] = sgn * dq.w;
+        if k.n_err == 15u {
+            for (var c = 0u; c < 6u; c++) {
+                d[9u + c] = (*s)[MV_IBG + c] - mv_mean(&k, MV_IBG + c);
+            }
+        }
+        for (var a = 0u; a < k.n_err; a++) {
+            e[a] = -k.shrink * d[a];
+        }
+    }
+    for (var a = 0u; a < k.n_err; a++) {
+        var acc = e[a];
+        for (var b = 0u; b <= a; b++) {
+            acc += mv_l(&k, a * 15u + b) * eps[b];
+        }
+        e[a] = acc;
+    }
+    for (var c = 0u; c < 3u; c++) {
+        (*s)[MV_IV + c] += e[c];
+        (*s)[MV_IP + c] += e[3u + c];
+    }
+    let dq = quat_from_rotvec(vec3<f32>(e[6], e[7], e[8]));
+    let q = quat_unit(quat_mul(vec4<f32>((*s)[MV_IQ], (*s)[MV_IQ + 1u], (*s)[MV_IQ + 2u], (*s)[MV_IQ + 3u]), dq));
+    (*s)[MV_IQ] = q.x;
+    (*s)[MV_IQ + 1u] = q.y;
+    (*s)[MV_IQ + 2u] = q.z;
+    (*s)[MV_IQ + 3u] = q.w;
+    if k.n_err == 15u {
+        for (var c = 0u; c < 6u; c++) {
+            (*s)[MV_IBG + c] += e[9u + c];
+        }
+    }
+}
+
+// inject::inject_particle: draw the pinned sub-state (k.pin != 0).
+fn inject_particle(s: ptr<function, array<f32, 16>>, particle: u32, step: u32, key: vec2<u32>, k: MoveKernel) {
+    let n = normals4(key, particle, step, STREAM_INJECT);
+    if k.pin == 1u {
+        for (var c = 0u; c < 3u; c++) {
+            (*s)[MV_IP + c] = k.pin_a[c] + k.pin_b[c] * n[c];
+        }
+    } else if k.pin == 2u {
+        var rows = array<vec4<f32>, 3>(k.pin_b, k.pin_c, k.pin_d);
+        for (var c = 0u; c < 3u; c++) {
+            var acc = k.pin_a[c];
+            for (var b = 0u; b <= c; b++) {
+                acc += rows[c][b] * n[b];
+            }
+            (*s)[MV_IV + c] = acc;
+        }
+    } else if k.pin == 3u {
+        let e = vec3<f32>(
+            k.pin_a.x + k.pin_b.x * n.x,
+            k.pin_a.y + k.pin_b.y * n.y,
+            k.pin_a.z + k.pin_b.z * n.z,
+        );
+        let q = quat_from_euler(e.x, e.y, e.z);
+        (*s)[MV_IQ] = q.x;
+        (*s)[MV_IQ + 1u] = q.y;
+        (*s)[MV_IQ + 2u] = q.z;
+        (*s)[MV_IQ + 3u] = q.w;
+    }
+}
