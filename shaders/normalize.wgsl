@@ -9,7 +9,7 @@
 // infinite one) gets w = 1/N (params.inv_m) and logw = -ln N (params.scalar).
 // decide: filter b's N_eff e (1 when degenerate), degenerate = all zero or
 // e < collapse_ess (params.scalar), resample = degenerate or e <
-// ess_frac * N; control[4 b ..] = [e, degenerate, all_zero, r] with r = 0
+// ess_frac * N (N = params.stride, the dispatch runs over filters); control[4 b ..] = [e, degenerate, all_zero, r] with r = 0
 // when the filter resamples and 4 N when it does not, so that resample.wgsl
 // (built with ess_frac = 1) tests `r < N`. counters[4 b ..] += [1,
 // resample, degenerate, all_zero].
@@ -67,7 +67,8 @@ fn decide(@builtin(workgroup_id) wid: vec3<u32>,
     if b >= params.dims.segments {
         return;
     }
-    let n = f32(params.dims.seg_len);
+    // dims run over filters (seg_len 1); the particle count is `stride`.
+    let n = f32(params.stride);
     let all_zero = degenerate_max(stats[4u * b]);
     var e = stats[4u * b + 3u];
     if all_zero {

@@ -434,7 +434,7 @@ fn make_record(
         wall_s: result.summary.wall_s.unwrap_or(0.0),
         steps: result.summary.steps.unwrap_or(0),
         backend: result.summary.backend.clone().unwrap_or_default(),
-        adapter: result.summary.adapter.clone(),
+        adapter: result.summary.adapter.as_ref().map(ToString::to_string),
         rejected: result.summary.rejected.clone(),
         series: down,
         track: (run == 0).then_some(track),

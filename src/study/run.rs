@@ -47,11 +47,15 @@ impl FromStr for InitMode {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum BackendChoice {
-    /// The GPU if an adapter exists, else the CPU path (said so on stderr).
+    /// Particle filters on the GPU when a hardware adapter exists (device
+    /// type not CPU), else on the CPU path (said once on stderr). The
+    /// software adapter (lavapipe) is never chosen here: it is slower than
+    /// the CPU path. A filter the GPU path lacks also runs on the CPU.
     Auto,
     /// The multi-threaded CPU reference path.
     Cpu,
-    /// The wgpu compute path (hardware adapter, else the software adapter).
+    /// The wgpu compute path on any adapter, the software one (lavapipe)
+    /// included; an error when there is none or the filter has no GPU path.
     Gpu,
 }
 
@@ -152,7 +156,7 @@ pub struct BuiltFilter {
     /// `cpu` or `gpu`.
     pub backend: String,
     /// The GPU adapter, when on the GPU.
-    pub adapter: Option<String>,
+    pub adapter: Option<super::summary::AdapterSummary>,
 }
 
 /// Build the filter `spec.filter` from `init`.
@@ -192,17 +196,8 @@ pub fn build_filter(
             let mut pcfg = spec.particle.clone();
             pcfg.particles = spec.particles;
             pcfg.resampling = spec.resampling;
-            if spec.backend == BackendChoice::Gpu {
-                return Err(Error::param(
-                    "backend",
-                    "the GPU particle filter is not built yet in this version; use --backend cpu or auto",
-                ));
-            }
-            if spec.backend == BackendChoice::Auto {
-                static SAID: std::sync::Once = std::sync::Once::new();
-                SAID.call_once(|| {
-                    eprintln!("auvnav: --backend auto: particle filters run on the CPU path (no GPU particle filter in this build)")
-                });
+            if let Some(built) = gpu_particle_filter(spec, kind, &pcfg, &cfg, init, meta)? {
+                return Ok(built);
             }
             Ok(BuiltFilter {
                 filter: build_particle_filter(kind, &pcfg, &cfg, init, meta, spec.seed)?,
@@ -211,6 +206,94 @@ pub fn build_filter(
             })
         }
     }
+}
+
+/// The GPU particle filter for `--backend gpu` (errors name what was
+/// tried) and `auto` (`None`, after one line on stderr, when there is no
+/// hardware adapter or the filter has no GPU path); `None` for `cpu`.
+#[cfg(feature = "gpu")]
+fn gpu_particle_filter(
+    spec: &RunSpec,
+    kind: ParticleKind,
+    pcfg: &crate::filter::particle::ParticleConfig,
+    cfg: &crate::filter::FilterConfig,
+    init: &InitialState,
+    meta: &MissionMeta,
+) -> Result<Option<BuiltFilter>> {
+    use crate::backend::gpu::GpuContext;
+    use crate::filter::particle::GpuParticleFilter;
+    static SAID: std::sync::Once = std::sync::Once::new();
+    let say = |msg: String| SAID.call_once(|| eprintln!("auvnav: --backend auto: {msg}"));
+    let built = |f: GpuParticleFilter, ctx: &GpuContext| {
+        let a = ctx.adapter_info();
+        BuiltFilter {
+            filter: Box::new(f),
+            backend: "gpu".into(),
+            adapter: Some(super::summary::AdapterSummary {
+                name: a.name.clone(),
+                device_type: a.device_type.clone(),
+                backend: a.backend.clone(),
+            }),
+        }
+    };
+    match spec.backend {
+        BackendChoice::Cpu => Ok(None),
+        BackendChoice::Gpu => {
+            let ctx = GpuContext::shared().map_err(|e| {
+                Error::param(
+                    "backend",
+                    format!(
+                        "--backend gpu: {e} (tried every Vulkan adapter: a hardware GPU, then \
+                         the software adapter lavapipe); use --backend cpu"
+                    ),
+                )
+            })?;
+            let f = GpuParticleFilter::new(kind, pcfg, cfg, init, meta, spec.seed)?;
+            Ok(Some(built(f, ctx)))
+        }
+        BackendChoice::Auto => match GpuContext::shared() {
+            Err(e) => {
+                say(format!(
+                    "no GPU adapter ({e}); particle filters run on the CPU path"
+                ));
+                Ok(None)
+            }
+            Ok(ctx) if ctx.adapter_info().software => {
+                say(format!(
+                    "only the software adapter {} is present; particle filters run on the \
+                     CPU path (faster); --backend gpu forces it",
+                    ctx.adapter_info()
+                ));
+                Ok(None)
+            }
+            Ok(ctx) => match GpuParticleFilter::new(kind, pcfg, cfg, init, meta, spec.seed) {
+                Ok(f) => Ok(Some(built(f, ctx))),
+                Err(e) => {
+                    say(format!("{e}; continuing on the CPU path"));
+                    Ok(None)
+                }
+            },
+        },
+    }
+}
+
+/// Without the `gpu` feature: `--backend gpu` is an error, `auto` the CPU.
+#[cfg(not(feature = "gpu"))]
+fn gpu_particle_filter(
+    spec: &RunSpec,
+    _kind: ParticleKind,
+    _pcfg: &crate::filter::particle::ParticleConfig,
+    _cfg: &crate::filter::FilterConfig,
+    _init: &InitialState,
+    _meta: &MissionMeta,
+) -> Result<Option<BuiltFilter>> {
+    if spec.backend == BackendChoice::Gpu {
+        return Err(Error::param(
+            "backend",
+            "this build has no GPU support (built without the `gpu` feature); use --backend cpu",
+        ));
+    }
+    Ok(None)
 }
 
 /// The result of one run.

@@ -10,6 +10,23 @@ use serde::{Deserialize, Serialize};
 use super::metrics::Metrics;
 use crate::{Error, Result};
 
+/// The GPU adapter a run used, as summary.json records it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AdapterSummary {
+    /// Adapter name as the driver reports it (lavapipe: `llvmpipe (LLVM ..)`).
+    pub name: String,
+    /// `DiscreteGpu`, `IntegratedGpu`, `VirtualGpu`, `Cpu` (software) or `Other`.
+    pub device_type: String,
+    /// Graphics API backend (`Vulkan`).
+    pub backend: String,
+}
+
+impl std::fmt::Display for AdapterSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} ({}, {})", self.name, self.device_type, self.backend)
+    }
+}
+
 /// One run's summary (the `summary.json` keys of SPEC, "CLI contract").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
@@ -27,8 +44,9 @@ pub struct RunSummary {
     pub steps: Option<u64>,
     /// `cpu` or `gpu`; null for `score`.
     pub backend: Option<String>,
-    /// The GPU adapter's name and type, when the GPU backend ran.
-    pub adapter: Option<String>,
+    /// The GPU adapter (`{"name", "device_type", "backend"}`) when the GPU
+    /// backend ran; null on the CPU path.
+    pub adapter: Option<AdapterSummary>,
     /// The filter (`ekf`, `ukf`, `eskf`, `bootstrap`, ...); null for `score`.
     pub filter: Option<String>,
     /// Particles, for particle filters.

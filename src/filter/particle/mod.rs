@@ -22,6 +22,8 @@ pub mod bootstrap;
 pub mod config;
 pub mod core;
 pub mod filter;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 pub mod mapr;
 pub mod mcl;
 pub mod regularized;
@@ -30,6 +32,8 @@ pub mod setup;
 pub use config::{ErrorSigmas, MaprParams, ParticleConfig, ParticleKind, ResamplePolicy};
 pub use core::ParticleStats;
 pub use filter::ParticleFilter;
+#[cfg(feature = "gpu")]
+pub use gpu::{GpuParticleBatch, GpuParticleFilter};
 
 use crate::filter::api::Filter;
 use crate::filter::config::FilterConfig;

@@ -1,0 +1,634 @@
+//! [`GpuParticleBatch`]: `B` independent particle filters x `N` particles
+//! on the GPU, fed the same mission log, each the twin of the CPU
+//! [`crate::filter::particle::ParticleFilter`] with filter index
+//! `pcfg.filter_index + b` (same initial population, same Philox draws,
+//! same stages; differences are rounding only).
+//!
+//! The population stays on the device. IMU samples are collected on the
+//! host and propagated in one dispatch when the next measurement (or an
+//! estimate) comes; each measurement update is one command buffer
+//! (propagate the pending IMU batch, weigh, normalise, decide per filter on
+//! the device whether to resample, scan, resample, gather, reset the
+//! weights, roughen/re-spread) and one submission, with no wait. Only
+//! [`GpuParticleBatch::estimates`] waits: it reads back the weighted means
+//! and covariances, N_eff and the device's counters (one round trip), at
+//! the output rate.
+//!
+//! Position reference: each filter's particle positions are offsets from
+//! its own f64 reference `p_ref[b]`. The CPU filter moves `p_ref` to the
+//! weighted mean after every update; here the move happens at each
+//! read-back (the host knows the mean only then): `p_ref += d` in f64 and
+//! the particles shift by `-d` at the start of the next submission. Both
+//! keep the offsets small; they differ by rounding only.
+//!
+//! Supported on the device: the bootstrap filter (SIR or SIS with
+//! resampling when `N_eff < ess_threshold N`, roughening, the kernel-floor
+//! re-spread after a collapse) with systematic, stratified or multinomial
+//! resampling. The other filters and schemes return an error saying so.
+
+use nalgebra::{Matrix3, SMatrix, Vector3, Vector4};
+
+use crate::backend::cpu::jitter::Kernel;
+use crate::backend::cpu::propagate::ImuStep;
+use crate::backend::cpu::store::{IBA, IBG, IP, IQ, IV};
+use crate::backend::cpu::weight::WeightInput;
+use crate::backend::gpu::context::{GpuBuffer, GpuContext};
+use crate::backend::gpu::kernels::{KernelId, Kernels, Step};
+use crate::backend::gpu::layout::{Dims, KernelParams, MoveKernel, RngParams};
+use crate::backend::gpu::propagate::Propagate;
+use crate::backend::gpu::reduce::{Moments, ReduceOp, Reduction, WeightChain};
+use crate::backend::gpu::resample::{Gather, Resample};
+use crate::backend::gpu::scan::Scan;
+use crate::backend::gpu::weight::Weight;
+use crate::backend::gpu::{AdapterReport, TransferCounts};
+use crate::backend::streams;
+use crate::filter::api::{Estimate, FilterStats, Measurement};
+use crate::filter::config::FilterConfig;
+use crate::filter::init::InitialState;
+use crate::filter::particle::config::{ParticleConfig, ParticleKind, ResamplePolicy};
+use crate::filter::particle::core::{ParticleCore, UPDATE_STEPS};
+use crate::filter::particle::setup::ParticleSetup;
+use crate::filter::resampling::ResamplingScheme;
+use crate::log::{ImuRow, MissionMeta};
+use crate::{Error, Result};
+
+/// IMU steps one propagation dispatch takes; a longer stretch without a
+/// measurement is propagated in several dispatches (same result).
+pub const IMU_CAPACITY: usize = 128;
+
+/// What the device counted for one filter (read back with the estimates).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DeviceCounters {
+    /// Measurement updates.
+    pub updates: u32,
+    /// Full resamplings.
+    pub resamples: u32,
+    /// Degeneracy events (all weights zero, or N_eff < collapse_ess).
+    pub degenerate: u32,
+    /// Updates where every weight underflowed.
+    pub all_zero: u32,
+}
+
+/// One state buffer's bound stages (the population ping-pongs between two).
+#[derive(Debug)]
+struct Side {
+    propagate: Propagate,
+    weight: Weight,
+    roughen: Step,
+    respread: Step,
+    shift: Step,
+    moments: Moments,
+}
+
+/// `B` bootstrap filters x `N` particles on the GPU (see the module docs).
+#[derive(Debug)]
+pub struct GpuParticleBatch {
+    ctx: &'static GpuContext,
+    k: &'static Kernels,
+    kind: ParticleKind,
+    pcfg: ParticleConfig,
+    setup: ParticleSetup,
+    filters: u32,
+    n: u32,
+    nx: u32,
+    _state: [GpuBuffer; 2],
+    _buffers: Vec<GpuBuffer>,
+    current: usize,
+    chain: WeightChain,
+    normalize: Step,
+    decide: Step,
+    after: Step,
+    scan: Scan,
+    resample: Resample,
+    gather: Gather,
+    wsum: Reduction,
+    sides: [Side; 2],
+    control: GpuBuffer,
+    counters: GpuBuffer,
+    shifts: GpuBuffer,
+    out: GpuBuffer,
+    shift_pending: bool,
+    roughening: bool,
+    p_ref: Vec<Vector3<f64>>,
+    t: f64,
+    step: u32,
+    pending: Vec<ImuStep>,
+    stats: FilterStats,
+    device: Vec<DeviceCounters>,
+}
+
+fn refuse(what: String) -> Error {
+    Error::param(
+        "backend",
+        format!("{what} is not on the GPU yet; use --backend cpu"),
+    )
+}
+
+impl GpuParticleBatch {
+    /// `filters` filters of `kind` with `pcfg` (filter `b` has index
+    /// `pcfg.filter_index + b`), the shared `fcfg`, the initial state
+    /// `init`, the log's sensor figures `meta` and the Philox seed `seed`,
+    /// on the shared GPU context. Errors (never panics) without an adapter,
+    /// for a filter or scheme the GPU path lacks, or over the device's
+    /// limits.
+    pub fn new(
+        kind: ParticleKind,
+        pcfg: &ParticleConfig,
+        fcfg: &FilterConfig,
+        init: &InitialState,
+        meta: &MissionMeta,
+        seed: u64,
+        filters: u32,
+    ) -> Result<GpuParticleBatch> {
+        if kind != ParticleKind::Bootstrap {
+            return Err(refuse(format!("the `{kind}` particle filter")));
+        }
+        if !matches!(
+            pcfg.resampling,
+            ResamplingScheme::Systematic
+                | ResamplingScheme::Stratified
+                | ResamplingScheme::Multinomial
+        ) {
+            return Err(refuse(format!(
+                "{} resampling in the GPU filter",
+                pcfg.resampling
+            )));
+        }
+        if filters == 0 {
+            return Err(Error::param("filters", "need at least one filter"));
+        }
+        let (ctx, k) = Kernels::shared()?;
+        let n = u32::try_from(pcfg.particles)
+            .map_err(|_| Error::param("particles", "more than 2^32 - 1 particles"))?;
+        // The initial populations: exactly the CPU filters' (jitter at step 0).
+        let mut x0 = Vec::new();
+        let mut setup = None;
+        let mut p_ref = Vec::new();
+        let mut nx = 0;
+        let mut soa: Vec<Vec<f32>> = Vec::new();
+        for b in 0..filters {
+            let mut c = *pcfg;
+            c.filter_index = pcfg
+                .filter_index
+                .checked_add(b)
+                .ok_or_else(|| Error::param("filters", "filter indices overflow u32"))?;
+            let core = ParticleCore::new(kind, &c, fcfg, init, meta, seed)?;
+            nx = core.p.model().nx();
+            if soa.is_empty() {
+                soa = vec![Vec::new(); nx];
+            }
+            for (comp, row) in soa.iter_mut().enumerate() {
+                row.extend_from_slice(core.p.comp(comp));
+            }
+            p_ref.push(core.p_ref);
+            setup.get_or_insert(core.setup);
+        }
+        for row in soa {
+            x0.extend(row);
+        }
+        let setup = setup.ok_or_else(|| Error::Other("no filter built".into()))?;
+        let nx32 = nx as u32;
+        let total = u64::from(n) * u64::from(filters);
+        let state = [
+            ctx.storage_from("state A", &x0)?,
+            ctx.storage("state B", total * u64::from(nx32))?,
+        ];
+        let lw0 = -(n as f32).ln();
+        let logw = ctx.storage_from("log-weights", &vec![lw0; total as usize])?;
+        let chain = WeightChain::new(ctx, k, &logw, n, filters)?;
+        let control = ctx.storage("control", 4 * u64::from(filters))?;
+        let counters = ctx.storage("counters", 4 * u64::from(filters))?;
+        let elem = Dims::elementwise(n, filters)?;
+        let inv_n = 1.0 / n as f32;
+        let normalize = Step::new(
+            ctx,
+            k,
+            KernelId::NormalizeWeights,
+            KernelParams {
+                inv_m: inv_n,
+                scalar: lw0,
+                ..KernelParams::with_dims(elem)
+            },
+            &[chain.stats(), chain.weights(), &logw],
+        )?;
+        let ess_frac = match pcfg.resample {
+            ResamplePolicy::Always => 2.0,
+            ResamplePolicy::Ess => pcfg.ess_threshold as f32,
+        };
+        let decide = Step::new(
+            ctx,
+            k,
+            KernelId::Decide,
+            KernelParams {
+                ess_frac,
+                scalar: pcfg.collapse_ess as f32,
+                stride: n,
+                ..KernelParams::with_dims(Dims::elementwise(1, filters)?)
+            },
+            &[chain.stats(), &control, &counters],
+        )?;
+        let after = Step::new(
+            ctx,
+            k,
+            KernelId::AfterResample,
+            KernelParams {
+                inv_m: inv_n,
+                scalar: lw0,
+                ..KernelParams::with_dims(elem)
+            },
+            &[chain.weights(), &logw, &control],
+        )?;
+        let cdf = ctx.storage("cdf", total)?;
+        let scan = Scan::new(ctx, k, chain.weights(), &cdf, n, filters)?;
+        let ancestors = ctx.storage("ancestors", total)?;
+        let resample = Resample::new(
+            ctx,
+            k,
+            pcfg.resampling,
+            &cdf,
+            &control,
+            &ancestors,
+            n,
+            filters,
+            RngParams::new(seed, pcfg.filter_index, 0),
+            streams::RESAMPLE,
+            0,
+            1.0,
+        )?;
+        let gather = Gather::new(ctx, k, &ancestors, &state[0], &state[1], n, filters, nx32)?;
+        let wsum = Reduction::new(ctx, k, ReduceOp::Sum, chain.weights(), n, filters)?;
+        // Kernels: roughening (diagonal sigmas) and the floor re-spread
+        // (core.kernel of a zero covariance), the same for every filter.
+        let model = pcfg.model;
+        let n_err = model.n_err();
+        let rough = pcfg.roughening.expand(n_err);
+        let roughening = rough.iter().any(|&x| x > 0.0);
+        let h = pcfg.kernel_scale * crate::backend::cpu::jitter::h_opt(n_err, pcfg.particles);
+        let floor = Kernel::from_covariance(
+            &vec![0.0; n_err * n_err],
+            n_err,
+            h,
+            &pcfg.kernel_floor.expand(n_err),
+        );
+        let per = |kern: &Kernel| vec![MoveKernel::from_kernel(kern); filters as usize];
+        let rough_k = ctx.storage_from("roughening kernel", &per(&Kernel::diagonal(&rough)))?;
+        let floor_k = ctx.storage_from("floor kernel", &per(&floor))?;
+        let shifts = ctx.storage("shifts", 3 * u64::from(filters))?;
+        let rng = RngParams::new(seed, pcfg.filter_index, 0);
+        let jit = |mode: u32| KernelParams {
+            rng,
+            n_iter: mode,
+            components: nx32,
+            stride: n * filters,
+            ..KernelParams::with_dims(elem)
+        };
+        let side = |s: &GpuBuffer| -> Result<Side> {
+            Ok(Side {
+                propagate: Propagate::new(
+                    ctx,
+                    k,
+                    s,
+                    n,
+                    filters,
+                    nx32,
+                    seed,
+                    pcfg.filter_index,
+                    IMU_CAPACITY as u32,
+                )?,
+                weight: Weight::new(ctx, k, s, &logw, n, filters)?,
+                roughen: Step::new(ctx, k, KernelId::Jitter, jit(1), &[&rough_k, s, &control])?,
+                respread: Step::new(ctx, k, KernelId::Jitter, jit(2), &[&floor_k, s, &control])?,
+                shift: Step::new(ctx, k, KernelId::ShiftPositions, jit(0), &[s, &shifts])?,
+                moments: Moments::new(
+                    ctx,
+                    k,
+                    chain.weights(),
+                    wsum.result_or(chain.weights()),
+                    s,
+                    n,
+                    filters,
+                    nx32,
+                )?,
+            })
+        };
+        let sides = [side(&state[0])?, side(&state[1])?];
+        let pairs = nx32 * (nx32 + 1) / 2;
+        let out = ctx.storage(
+            "estimates",
+            u64::from(filters) * u64::from(nx32 + pairs + 8),
+        )?;
+        Ok(GpuParticleBatch {
+            ctx,
+            k,
+            kind,
+            pcfg: *pcfg,
+            setup,
+            filters,
+            n,
+            nx: nx32,
+            _state: state,
+            _buffers: vec![logw, cdf, ancestors, rough_k, floor_k],
+            current: 0,
+            chain,
+            normalize,
+            decide,
+            after,
+            scan,
+            resample,
+            gather,
+            wsum,
+            sides,
+            control,
+            counters,
+            shifts,
+            out,
+            shift_pending: false,
+            roughening,
+            p_ref,
+            t: init.t,
+            step: 0,
+            pending: Vec::new(),
+            stats: FilterStats::default(),
+            device: vec![DeviceCounters::default(); filters as usize],
+        })
+    }
+
+    /// The filter kind.
+    pub fn kind(&self) -> ParticleKind {
+        self.kind
+    }
+
+    /// Filters in the batch.
+    pub fn filters(&self) -> u32 {
+        self.filters
+    }
+
+    /// Particles per filter.
+    pub fn particles(&self) -> u32 {
+        self.n
+    }
+
+    /// Filter time (s).
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+
+    /// The adapter the batch runs on.
+    pub fn adapter(&self) -> &AdapterReport {
+        self.ctx.adapter_info()
+    }
+
+    /// Submissions, round trips and uploads of the shared context so far
+    /// (all users of the context in this process).
+    pub fn transfer_counts(&self) -> TransferCounts {
+        self.ctx.counts()
+    }
+
+    /// The host-side counters (predictions, per-sensor outcomes); the
+    /// device's degeneracy counts arrive with each read-back.
+    pub fn stats(&self) -> &FilterStats {
+        &self.stats
+    }
+
+    /// Mutable host-side counters.
+    pub fn stats_mut(&mut self) -> &mut FilterStats {
+        &mut self.stats
+    }
+
+    /// True when the config uses `sensor` (`[sensors]`, `gps_mode`).
+    pub fn uses(&self, sensor: crate::filter::api::SensorKind) -> bool {
+        self.setup.cfg.sensors.uses(sensor)
+    }
+
+    /// The device counters of each filter, as of the last read-back.
+    pub fn device_counters(&self) -> &[DeviceCounters] {
+        &self.device
+    }
+
+    /// Queue the IMU batch (propagated with the next submission).
+    pub fn predict_batch(&mut self, batch: &[(ImuRow, f64)]) -> Result<()> {
+        let first = self.step.wrapping_add(1);
+        let steps = self.setup.imu_steps(batch, first, &mut self.stats)?;
+        self.step = self.step.wrapping_add(steps.len() as u32);
+        self.pending.extend_from_slice(&steps);
+        self.t += batch.iter().map(|(_, dt)| dt).sum::<f64>();
+        self.stats.predictions += batch.len() as u64;
+        Ok(())
+    }
+
+    /// Records the queued shift and IMU steps; submits full dispatches of
+    /// [`IMU_CAPACITY`] steps on their own, leaving the last partial one
+    /// recorded into `rec`.
+    fn record_pending(&mut self, rec: &mut crate::backend::gpu::context::Recorder) -> Result<()> {
+        let (ctx, k) = (self.ctx, self.k);
+        if self.shift_pending {
+            self.sides[self.current].shift.record(ctx, k, rec)?;
+            self.shift_pending = false;
+        }
+        let g = self.setup.g as f32;
+        while !self.pending.is_empty() {
+            let take = self.pending.len().min(IMU_CAPACITY);
+            let batch: Vec<ImuStep> = self.pending.drain(..take).collect();
+            let side = &self.sides[self.current];
+            side.propagate.set_batch(ctx, &batch, false, g, true)?;
+            side.propagate.record(ctx, k, rec)?;
+            if !self.pending.is_empty() {
+                // the uniform is rewritten for the next batch: submit this one
+                let full = std::mem::replace(rec, ctx.recorder());
+                ctx.submit(full)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Apply one measurement to every filter: one command buffer, one
+    /// submission, no wait. `Ok(None)` when applied; `Ok(Some(reason))`
+    /// when skipped (the sensor's section is missing, too few satellites).
+    pub fn update(&mut self, m: &Measurement<'_>) -> Result<Option<String>> {
+        let mut inputs: Vec<WeightInput> = Vec::with_capacity(self.filters as usize);
+        for b in 0..self.filters as usize {
+            match self
+                .setup
+                .weight_input(m, &self.p_ref[b], self.pcfg.compass_injection)
+            {
+                Ok((inp, _pin)) => inputs.push(inp),
+                Err(reason) => return Ok(Some(reason)),
+            }
+        }
+        let (ctx, k) = (self.ctx, self.k);
+        let base = self.step;
+        let mut rec = ctx.recorder();
+        self.record_pending(&mut rec)?;
+        let cur = self.current;
+        let other = 1 - cur;
+        self.sides[cur].weight.set(ctx, &inputs)?;
+        self.sides[cur].weight.record(ctx, k, &mut rec)?;
+        self.chain.record(ctx, k, &mut rec)?;
+        self.normalize.record(ctx, k, &mut rec)?;
+        self.decide.record(ctx, k, &mut rec)?;
+        // Step values as the CPU takes them: resample base + 1, roughening
+        // base + 2 (when configured), the floor re-spread next.
+        self.resample.set_step(ctx, base.wrapping_add(1))?;
+        self.scan.record(ctx, k, &mut rec)?;
+        self.resample.record(ctx, k, &mut rec)?;
+        self.gather.record(ctx, k, &mut rec, cur == 0)?;
+        self.after.record(ctx, k, &mut rec)?;
+        let mut next = base.wrapping_add(2);
+        if self.roughening {
+            set_step(ctx, &mut self.sides[other].roughen, next)?;
+            self.sides[other].roughen.record(ctx, k, &mut rec)?;
+            next = next.wrapping_add(1);
+        }
+        set_step(ctx, &mut self.sides[other].respread, next)?;
+        self.sides[other].respread.record(ctx, k, &mut rec)?;
+        ctx.submit(rec)?;
+        self.current = other;
+        self.step = base.wrapping_add(UPDATE_STEPS);
+        Ok(None)
+    }
+
+    /// The estimate of every filter (one submission, one round trip): the
+    /// queued IMU steps are propagated first. Then each filter's position
+    /// reference moves to its mean (see the module docs).
+    pub fn estimates(&mut self) -> Result<Vec<Estimate>> {
+        let (ctx, k) = (self.ctx, self.k);
+        let mut rec = ctx.recorder();
+        self.record_pending(&mut rec)?;
+        self.wsum.record(ctx, k, &mut rec)?;
+        let side = &self.sides[self.current];
+        side.moments.record(ctx, k, &mut rec)?;
+        let (b, d) = (u64::from(self.filters), u64::from(self.nx));
+        let pairs = d * (d + 1) / 2;
+        let (m_w, c_w) = (d * b, pairs * b);
+        ctx.copy(&mut rec, side.moments.means(), 0, &self.out, 0, m_w * 4)?;
+        ctx.copy(&mut rec, side.moments.cov(), 0, &self.out, m_w * 4, c_w * 4)?;
+        ctx.copy(
+            &mut rec,
+            &self.control,
+            0,
+            &self.out,
+            (m_w + c_w) * 4,
+            16 * b,
+        )?;
+        ctx.copy(
+            &mut rec,
+            &self.counters,
+            0,
+            &self.out,
+            (m_w + c_w + 4 * b) * 4,
+            16 * b,
+        )?;
+        let words: Vec<f32> = ctx.submit_and_read(rec, &self.out, 0, m_w + c_w + 8 * b)?;
+        let (means, rest) = words.split_at(m_w as usize);
+        let (cov, rest) = rest.split_at(c_w as usize);
+        let (control, counters) = rest.split_at(4 * b as usize);
+        let mut out = Vec::with_capacity(b as usize);
+        let mut shifts = vec![0.0f32; 3 * b as usize];
+        for f in 0..b as usize {
+            let c = &counters[4 * f..4 * f + 4];
+            self.device[f] = DeviceCounters {
+                updates: c[0].to_bits(),
+                resamples: c[1].to_bits(),
+                degenerate: c[2].to_bits(),
+                all_zero: c[3].to_bits(),
+            };
+            let mean: Vec<f32> = (0..d as usize).map(|c| means[c * b as usize + f]).collect();
+            let cv: Vec<f32> = (0..pairs as usize)
+                .map(|q| cov[q * b as usize + f])
+                .collect();
+            let ess = if self.device[f].updates > 0 {
+                f64::from(control[4 * f])
+            } else {
+                f64::from(self.n)
+            };
+            out.push(self.estimate_of(f, &mean, &cv, ess));
+            let dp = [mean[IP], mean[IP + 1], mean[IP + 2]];
+            if dp.iter().all(|x| x.is_finite()) {
+                for c in 0..3 {
+                    self.p_ref[f][c] += f64::from(dp[c]);
+                    shifts[3 * f + c] = -dp[c];
+                }
+            }
+        }
+        ctx.write(&self.shifts, 0, &shifts)?;
+        self.shift_pending = true;
+        let dev = self.device.iter().map(|c| u64::from(c.degenerate)).sum();
+        self.stats.degeneracy_events = dev;
+        Ok(out)
+    }
+
+    /// One filter's [`Estimate`] from its component means and covariance
+    /// (upper triangle, row-major pairs). The attitude error's covariance is
+    /// the linear map `theta = 2 vec(q_mean^-1 (x) q)` of the quaternion
+    /// components' covariance (exact for the CPU's error vector, whose mean
+    /// is zero), quaternions assumed sign-consistent.
+    fn estimate_of(&self, f: usize, mean: &[f32], cov: &[f32], ess: f64) -> Estimate {
+        let d = self.nx as usize;
+        let mut full = vec![0.0f64; d * d];
+        let mut q = 0;
+        for a in 0..d {
+            for e in a..d {
+                full[a * d + e] = f64::from(cov[q]);
+                full[e * d + a] = f64::from(cov[q]);
+                q += 1;
+            }
+        }
+        let qm = crate::attitude::quat_normalize(&Vector4::new(
+            f64::from(mean[IQ]),
+            f64::from(mean[IQ + 1]),
+            f64::from(mean[IQ + 2]),
+            f64::from(mean[IQ + 3]),
+        ));
+        // J: 9 x d, rows [dv, dp, dtheta].
+        let mut j = vec![0.0f64; 9 * d];
+        for r in 0..6 {
+            j[r * d + r] = 1.0;
+        }
+        let (a0, a1, a2, a3) = (qm[0], qm[1], qm[2], qm[3]);
+        let m = [[-a1, a0, a3, -a2], [-a2, -a3, a0, a1], [-a3, a2, -a1, a0]];
+        for (r, row) in m.iter().enumerate() {
+            for (c, v) in row.iter().enumerate() {
+                j[(6 + r) * d + IQ + c] = 2.0 * v;
+            }
+        }
+        let cov9 = SMatrix::<f64, 9, 9>::from_fn(|r, s| {
+            let mut acc = 0.0;
+            for a in 0..d {
+                let ja = j[r * d + a];
+                if ja == 0.0 {
+                    continue;
+                }
+                for e in 0..d {
+                    acc += ja * full[a * d + e] * j[s * d + e];
+                }
+            }
+            acc
+        });
+        let v3 = |o: usize| {
+            Vector3::new(
+                f64::from(mean[o]),
+                f64::from(mean[o + 1]),
+                f64::from(mean[o + 2]),
+            )
+        };
+        let bias = d == 16;
+        Estimate {
+            t: self.t,
+            pos: self.p_ref[f] + v3(IP),
+            q: qm,
+            vel: v3(IV),
+            cov_pos: Matrix3::from_fn(|a, b| cov9[(3 + a, 3 + b)]),
+            cov_vel: Matrix3::from_fn(|a, b| cov9[(a, b)]),
+            cov_nav: Some(cov9),
+            ess: Some(ess),
+            gyro_bias: bias.then(|| v3(IBG)),
+            accel_bias: bias.then(|| v3(IBA)),
+        }
+    }
+}
+
+fn set_step(ctx: &GpuContext, step: &mut Step, value: u32) -> Result<()> {
+    let mut p = *step.params();
+    p.rng.step = value;
+    step.set_params(ctx, p)
+}

@@ -1,0 +1,186 @@
+//! [`GpuParticleFilter`]: a [`GpuParticleBatch`] of one filter behind the
+//! [`Filter`] trait. Predictions are queued on the host and propagated with
+//! the next measurement; each update is one submission; [`Filter::estimate`]
+//! reads the estimate back (one round trip), so call it at the output rate,
+//! not per IMU step. A failed read-back (a lost device) returns the last
+//! estimate and is noted in the stats.
+
+use std::sync::Mutex;
+
+use super::batch::GpuParticleBatch;
+use crate::filter::api::{Estimate, Filter, FilterStats, Measurement, Snapshot, UpdateOutcome};
+use crate::filter::config::FilterConfig;
+use crate::filter::init::InitialState;
+use crate::filter::particle::config::{ParticleConfig, ParticleKind};
+use crate::log::{ImuRow, MissionMeta};
+use crate::{Error, Result};
+
+/// One GPU particle filter (see the module docs).
+#[derive(Debug)]
+pub struct GpuParticleFilter {
+    batch: Mutex<GpuParticleBatch>,
+    name: &'static str,
+    t: f64,
+    stats: FilterStats,
+    last: Mutex<Option<Estimate>>,
+    init: Estimate,
+}
+
+impl GpuParticleFilter {
+    /// The filter of `kind` (see [`GpuParticleBatch::new`], one filter, index
+    /// `pcfg.filter_index`).
+    pub fn new(
+        kind: ParticleKind,
+        pcfg: &ParticleConfig,
+        fcfg: &FilterConfig,
+        init: &InitialState,
+        meta: &MissionMeta,
+        seed: u64,
+    ) -> Result<Self> {
+        let batch = GpuParticleBatch::new(kind, pcfg, fcfg, init, meta, seed, 1)?;
+        let init_est = Estimate {
+            t: init.t,
+            pos: init.pos,
+            q: init.q,
+            vel: init.vel,
+            cov_pos: nalgebra::Matrix3::from_fn(|a, b| init.cov[(3 + a, 3 + b)]),
+            cov_vel: nalgebra::Matrix3::from_fn(|a, b| init.cov[(a, b)]),
+            cov_nav: Some(init.cov),
+            ess: Some(pcfg.particles as f64),
+            gyro_bias: None,
+            accel_bias: None,
+        };
+        Ok(GpuParticleFilter {
+            name: kind.name(),
+            t: batch.time(),
+            stats: FilterStats::default(),
+            batch: Mutex::new(batch),
+            last: Mutex::new(None),
+            init: init_est,
+        })
+    }
+
+    /// Runs `f` on the batch (for the adapter report and the counters).
+    pub fn with_batch<R>(&self, f: impl FnOnce(&GpuParticleBatch) -> R) -> Result<R> {
+        let b = self
+            .batch
+            .lock()
+            .map_err(|_| Error::Other("GPU filter: state poisoned".into()))?;
+        Ok(f(&b))
+    }
+
+    fn batch_mut(&mut self) -> Result<&mut GpuParticleBatch> {
+        self.batch
+            .get_mut()
+            .map_err(|_| Error::Other("GPU filter: state poisoned".into()))
+    }
+
+    fn sync_stats(&mut self) -> Result<()> {
+        let s = self.batch_mut()?.stats().clone();
+        let t = self.batch_mut()?.time();
+        self.stats = s;
+        self.t = t;
+        Ok(())
+    }
+}
+
+impl Filter for GpuParticleFilter {
+    fn name(&self) -> &str {
+        self.name
+    }
+
+    fn time(&self) -> f64 {
+        self.t
+    }
+
+    fn predict(&mut self, imu: &ImuRow, dt: f64) -> Result<()> {
+        self.predict_batch(&[(*imu, dt)])
+    }
+
+    fn predict_batch(&mut self, imu: &[(ImuRow, f64)]) -> Result<()> {
+        let r = self.batch_mut()?.predict_batch(imu);
+        self.sync_stats()?;
+        r
+    }
+
+    fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {
+        let sensor = m.sensor();
+        let outcome = {
+            let b = self.batch_mut()?;
+            if !uses(b, sensor) {
+                UpdateOutcome::Skipped {
+                    sensor,
+                    reason: format!("{sensor} not used ([sensors] / gps_mode)"),
+                }
+            } else if !m.is_finite() {
+                b.stats_mut().nonfinite_samples += 1;
+                b.stats_mut().note(format!(
+                    "non-finite {sensor} sample at t = {} refused",
+                    m.t()
+                ));
+                UpdateOutcome::Skipped {
+                    sensor,
+                    reason: "non-finite sample".into(),
+                }
+            } else {
+                match b.update(m)? {
+                    None => UpdateOutcome::Accepted { sensor, nis: None },
+                    Some(reason) => UpdateOutcome::Skipped { sensor, reason },
+                }
+            }
+        };
+        let b = self.batch_mut()?;
+        b.stats_mut().record(&outcome);
+        self.sync_stats()?;
+        Ok(outcome)
+    }
+
+    fn estimate(&self) -> Estimate {
+        let read = self
+            .batch
+            .lock()
+            .map_err(|_| Error::Other("GPU filter: state poisoned".into()))
+            .and_then(|mut b| b.estimates());
+        let mut last = match self.last.lock() {
+            Ok(l) => l,
+            Err(p) => p.into_inner(),
+        };
+        match read {
+            Ok(mut v) if !v.is_empty() => {
+                let e = v.swap_remove(0);
+                *last = Some(e.clone());
+                e
+            }
+            _ => last.clone().unwrap_or_else(|| self.init.clone()),
+        }
+    }
+
+    fn stats(&self) -> &FilterStats {
+        &self.stats
+    }
+
+    fn snapshot(&self) -> Result<Snapshot> {
+        Err(Error::param(
+            "snapshot",
+            "snapshots of the GPU particle filter are not supported yet; use --backend cpu",
+        ))
+    }
+
+    fn restore(&mut self, _s: &Snapshot) -> Result<()> {
+        Err(Error::param(
+            "snapshot",
+            "snapshots of the GPU particle filter are not supported yet; use --backend cpu",
+        ))
+    }
+
+    fn fork(&self) -> Result<Box<dyn Filter>> {
+        Err(Error::param(
+            "fork",
+            "the GPU particle filter cannot be forked (its state is on the device)",
+        ))
+    }
+}
+
+fn uses(b: &GpuParticleBatch, sensor: crate::filter::api::SensorKind) -> bool {
+    b.uses(sensor)
+}

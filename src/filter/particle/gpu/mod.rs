@@ -1,0 +1,9 @@
+//! The particle filters on the GPU: [`GpuParticleBatch`] (`B` filters x `N`
+//! particles, state on the device) and [`GpuParticleFilter`], one filter of
+//! it behind the [`crate::filter::Filter`] trait.
+
+pub mod batch;
+pub mod filter;
+
+pub use batch::{DeviceCounters, GpuParticleBatch};
+pub use filter::GpuParticleFilter;
