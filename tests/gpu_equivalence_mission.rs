@@ -24,6 +24,9 @@ use auvnav::log::{ImuRow, MissionLog};
 use particle_util::{init_from_truth, mission, samples};
 
 const N: usize = 512;
+
+/// The tests share the process's GPU context and its counters: one at a time.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 /// Mission time replayed (s): the whole quick mission.
 const T_END: f64 = f64::INFINITY;
 
@@ -115,6 +118,7 @@ fn max_pos_diff(a: &[Estimate], b: &[Estimate]) -> (f64, f64) {
 
 #[test]
 fn gpu_bootstrap_follows_the_cpu_over_the_quick_mission() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let Some(ctx) = gpu_or_skip() else { return };
     let log = mission(false, 1);
     let fcfg = FilterConfig::default();
@@ -195,6 +199,7 @@ fn gpu_bootstrap_within_a_millimetre_of_the_cpu() {
 
 #[test]
 fn batch_members_equal_their_single_runs() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     if gpu_or_skip().is_none() {
         return;
     }
