@@ -13,10 +13,11 @@
 //! log-weights on the device, standing for the weight stage's output, so
 //! the chain sees real weights rather than the zeros the reset leaves.
 //!
-//! The weight kernel is not there yet: [`GpuBench::record_weight`] is the
-//! one function to fill in when `src/backend/gpu/weight.rs` lands; until
-//! then `weight`, `weight_mix` and `sir_step` are unsupported here (their
-//! figures are `None`).
+//! The weight stage is `shaders/weight.wgsl` through
+//! [`crate::backend::gpu::weight::Weight`]: one plan per measurement type
+//! (DVL, compass, depth: the mix) and per state buffer, each with its
+//! measurement uploaded once when the bench is built, so that the many
+//! dispatches of one submission never overwrite each other's parameters.
 
 use std::time::{Duration, Instant};
 
@@ -27,6 +28,7 @@ use crate::backend::cpu::weight::{weight, WeightInput};
 use crate::backend::gpu::context::{GpuBuffer, Recorder};
 use crate::backend::gpu::propagate::Propagate;
 use crate::backend::gpu::resample::ALWAYS;
+use crate::backend::gpu::weight::Weight;
 use crate::backend::gpu::{GpuContext, GpuPopulation, Kernels, PopulationConfig};
 use crate::backend::streams;
 use crate::filter::resampling::ResamplingScheme;
@@ -52,6 +54,8 @@ pub struct GpuBench<'a> {
     logw0: GpuBuffer,
     /// Philox step counter (as the CPU path's).
     step: u32,
+    /// Weight plans `[buffer][dvl, compass, depth]`.
+    weights: [Vec<Weight>; 2],
     has_weight: bool,
 }
 
@@ -99,7 +103,18 @@ impl<'a> GpuBench<'a> {
         let plan = |pop: &GpuPopulation| {
             Propagate::new(ctx, k, pop.state(), n32, 1, COMPONENTS, BENCH_SEED, 0, cap)
         };
+        let wplans = |pop: &GpuPopulation| -> Result<Vec<Weight>> {
+            [&inp.dvl, &inp.compass, &inp.depth]
+                .into_iter()
+                .map(|m| {
+                    let mut w = Weight::new(ctx, k, pop.state(), pop.log_weights(), n32, 1)?;
+                    w.set(ctx, std::slice::from_ref(m))?;
+                    Ok(w)
+                })
+                .collect()
+        };
         let a = plan(&pop)?;
+        let wa = wplans(&pop)?;
         // one resampling makes buffer B current (and fills it) for its plan
         let mut rec = ctx.recorder();
         ctx.copy(
@@ -115,6 +130,7 @@ impl<'a> GpuBench<'a> {
         ctx.submit(rec)?;
         ctx.wait()?;
         let b = plan(&pop)?;
+        let wb = wplans(&pop)?;
         let mut bench = GpuBench {
             ctx,
             k,
@@ -126,6 +142,7 @@ impl<'a> GpuBench<'a> {
             cur: 1,
             logw0,
             step: 0,
+            weights: [wa, wb],
             has_weight: false,
         };
         let mut probe = ctx.recorder();
@@ -133,18 +150,20 @@ impl<'a> GpuBench<'a> {
         Ok(bench)
     }
 
-    /// THE FUNCTION TO FILL IN when the GPU weight stage
-    /// (`shaders/weight.wgsl`, `src/backend/gpu/weight.rs`) exists:
-    /// record the log-likelihood of measurement `m` for every particle of
-    /// the current state buffer (`self.pop.state()`, buffer `self.cur`;
-    /// plan one dispatch per buffer as `self.prop` does) ADDED to
-    /// `self.pop.log_weights()`, the twin of `backend::cpu::weight::weight`,
-    /// and return `Ok(true)`. `Ok(false)` means "no GPU weight stage": the
-    /// `weight`, `weight_mix` and `sir_step` figures are then `None`.
-    /// Called once with a recorder that is dropped, to probe.
+    /// Record the log-likelihood of measurement `m` (the bench's DVL,
+    /// compass or depth input) for every particle of the current state
+    /// buffer, added to the log-weights (the twin of
+    /// `backend::cpu::weight::weight`); `Ok(false)` for a measurement the
+    /// bench has no plan for.
     pub fn record_weight(&self, rec: &mut Recorder, m: &WeightInput) -> Result<bool> {
-        let _ = (rec, m);
-        Ok(false)
+        let i = match m {
+            WeightInput::Dvl(_) => 0,
+            WeightInput::Compass(_) => 1,
+            WeightInput::Depth(_) => 2,
+            _ => return Ok(false),
+        };
+        self.weights[self.cur][i].record(self.ctx, self.k, rec)?;
+        Ok(true)
     }
 
     fn record_propagate(&mut self, rec: &mut Recorder, k: usize) -> Result<()> {
