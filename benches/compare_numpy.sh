@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# The CPU bootstrap step against the numpy + `particles` baseline, measured in
+# one run on the same machine: `auvnav bench` at 1 and 2 threads, then
+# benches/numpy_bootstrap.py, then the ratio at N = 10^6 (sir_step, the same
+# step the numpy script times). Usage: benches/compare_numpy.sh [OUT_DIR] [PYTHON]
+set -euo pipefail
+out=${1:-docs/results/bench}
+py=${2:-python3}
+mkdir -p "$out"
+cargo build --release --quiet
+for t in 1 2; do
+  ./target/release/auvnav bench --filter bootstrap --n 1000,10000,100000,1000000 \
+    --backend cpu,gpu --threads "$t" --repeats 5 --out "$out/bench-${t}t.json" --quiet || true
+done
+"$py" benches/numpy_bootstrap.py --n 1000000 --reps 10 --json "$out/numpy-bootstrap-1e6.json"
+"$py" - "$out" <<'PY'
+import json, sys
+d = sys.argv[1]
+np_ns = json.load(open(f"{d}/numpy-bootstrap-1e6.json"))["records"][0]["step_ns_per_particle"]
+for t in (1, 2):
+    rec = [r for r in json.load(open(f"{d}/bench-{t}t.json"))["records"]
+           if r["backend"] == "cpu" and r["n"] == 1000000][0]
+    print(f"N=1e6, {t} thread(s): auvnav sir_step {rec['sir_step_ns']:.1f} ns, "
+          f"numpy {np_ns:.1f} ns per particle-step: {np_ns / rec['sir_step_ns']:.1f}x")
+PY
