@@ -64,7 +64,8 @@ enum Command {
         /// (default: the config's `[particle] resampling`, systematic).
         #[arg(long)]
         resampling: Option<String>,
-        /// auto, cpu or gpu (particle filters; Kalman filters run on the CPU).
+        /// auto (a hardware GPU for the bootstrap filter, else the CPU, said once), cpu, or
+        /// gpu (any adapter, the software one included); Kalman filters run on the CPU.
         #[arg(long, default_value = "auto")]
         backend: String,
         /// GPS use: fix or pseudorange (default: the config's, fix).

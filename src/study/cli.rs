@@ -43,7 +43,8 @@ pub struct MontecarloArgs {
     /// (default: the config's `[particle] resampling`, systematic).
     #[arg(long)]
     pub resampling: Option<String>,
-    /// auto, cpu or gpu (particle filters; Kalman filters run on the CPU).
+    /// auto (a hardware GPU for the bootstrap filter, else the CPU, said once), cpu, or
+    /// gpu (any adapter, the software one included); Kalman filters run on the CPU.
     #[arg(long, default_value = "auto")]
     pub backend: String,
     /// GPS use: fix or pseudorange (default: the config's, fix).
