@@ -69,6 +69,29 @@ pub struct DeviceCounters {
     pub all_zero: u32,
 }
 
+/// The whole device state of a batch, read back by
+/// [`GpuParticleBatch::debug_read`] (tests and diagnostics only).
+#[doc(hidden)]
+#[derive(Debug, Clone)]
+pub struct DebugState {
+    /// The population, component-major: component `c` of particle `i` of
+    /// filter `b` at `c * N B + b N + i` (positions: offsets from `p_ref[b]`, m).
+    pub state: Vec<f32>,
+    /// Log-weights, filter-major.
+    pub log_weights: Vec<f32>,
+    /// Weights (normalised after an update), filter-major.
+    pub weights: Vec<f32>,
+    /// Ancestors of the last resampling, filter-major.
+    pub ancestors: Vec<u32>,
+    /// Per filter `[N_eff, degenerate, all_zero, r]` of the last update
+    /// (`r == 0`: resampled).
+    pub control: Vec<f32>,
+    /// Position references (m, NED).
+    pub p_ref: Vec<Vector3<f64>>,
+    /// The host's step counter.
+    pub step: u32,
+}
+
 /// One state buffer's bound stages (the population ping-pongs between two).
 #[derive(Debug)]
 struct Side {
@@ -555,6 +578,34 @@ impl GpuParticleBatch {
         let dev = self.device.iter().map(|c| u64::from(c.degenerate)).sum();
         self.stats.degeneracy_events = dev;
         Ok(out)
+    }
+
+    /// Diagnostic read-back (tests only, several round trips): propagates
+    /// the queued IMU steps and any pending shift, then reads the whole
+    /// device state. The position reference and the shift bookkeeping are
+    /// left as they are, so a run with read-backs computes what a run
+    /// without them does.
+    #[doc(hidden)]
+    pub fn debug_read(&mut self) -> Result<DebugState> {
+        let ctx = self.ctx;
+        let mut rec = ctx.recorder();
+        self.record_pending(&mut rec)?;
+        ctx.submit(rec)?;
+        let total = u64::from(self.n) * u64::from(self.filters);
+        let state = ctx.read(&self._state[self.current], 0, total * u64::from(self.nx))?;
+        let log_weights = ctx.read(&self._buffers[0], 0, total)?;
+        let weights = ctx.read(self.chain.weights(), 0, total)?;
+        let ancestors = ctx.read(&self._buffers[2], 0, total)?;
+        let control = ctx.read(&self.control, 0, 4 * u64::from(self.filters))?;
+        Ok(DebugState {
+            state,
+            log_weights,
+            weights,
+            ancestors,
+            control,
+            p_ref: self.p_ref.clone(),
+            step: self.step,
+        })
     }
 
     /// One filter's [`Estimate`] from its component means and covariance

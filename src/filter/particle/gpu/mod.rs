@@ -5,5 +5,5 @@
 pub mod batch;
 pub mod filter;
 
-pub use batch::{DeviceCounters, GpuParticleBatch};
+pub use batch::{DebugState, DeviceCounters, GpuParticleBatch};
 pub use filter::GpuParticleFilter;
