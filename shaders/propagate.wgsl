@@ -2,7 +2,8 @@
 // IMU samples (the samples between two measurements) in one dispatch, with
 // process noise from Philox normals.
 // Twin: src/backend/cpu/propagate.rs (propagate_particle), operation for
-// operation: second-order attitude increment, gravity averaged over the
+// operation: second-order attitude increment (increment form, normalised
+// only when the norm has drifted), gravity averaged over the
 // step, Heun for the body velocity, trapezoid for the position, then the
 // bias and extra random walks; see that file for the model and equations.
 //
@@ -24,6 +25,10 @@ const IP: u32 = 3u;
 const IQ: u32 = 6u;
 const IBG: u32 = 10u;
 const IBA: u32 = 13u;
+
+// |q|^2 - 1 beyond which the quaternion is renormalised (2^-22;
+// propagate::NORM_TOL).
+const NORM_TOL: f32 = 2.3841858e-7;
 
 // Rows of R(q), eq. (15) (propagate::rot_rows).
 struct Rows {
@@ -124,8 +129,12 @@ fn propagate(@builtin(workgroup_id) wid: vec3<u32>,
         let th = w * dt;
         let th2 = th.x * th.x + th.y * th.y + th.z * th.z;
         let hs = 0.5 * (1.0 - th2 * (1.0 / 24.0));
-        let dq = vec4<f32>(1.0 - th2 * 0.125, th.x * hs, th.y * hs, th.z * hs);
-        let q1 = quat_unit(quat_mul4(q, dq));
+        // increment form q + q (x) (dq - 1), normalised only when the norm
+        // has drifted by more than NORM_TOL (propagate::step_kinematics)
+        let dq = vec4<f32>(-th2 * 0.125, th.x * hs, th.y * hs, th.z * hs);
+        let qi = q + quat_mul4(q, dq);
+        let n2 = qi.x * qi.x + qi.y * qi.y + qi.z * qi.z + qi.w * qi.w;
+        let q1 = select(quat_unit(qi), qi, abs(n2 - 1.0) <= NORM_TOL);
         let r1 = rot_rows(q1);
         // 2. gravity in body, averaged over the step
         let hg = 0.5 * prop.g;
