@@ -6,8 +6,9 @@
 // f32 arithmetic order; the predicted measurement is the shared h(x) of
 // crate::sensors: D v (30), the compass's tilt and R^T b (26), p for the
 // fix, p_d for depth (31), the linearised pseudo-range (27)). Differences
-// are rounding only (atan2, asin and a possible fused multiply-add): about
-// 1e-6 relative.
+// are rounding only (a possible fused multiply-add, division and sqrt on a
+// GPU whose division is not IEEE): the compass's atan2 and asin are the
+// straight-line ones of trig.wgsl, which the CPU uses too.
 //
 // A log-likelihood that comes out NaN is taken as -inf (weight zero).
 //
@@ -16,6 +17,7 @@
 // apart), log_weights (3).
 //#import layout
 //#import attitude
+//#import trig
 
 @group(0) @binding(0) var<uniform> params: KernelParams;
 @group(0) @binding(1) var<storage, read> meas: array<WeightParams>;
@@ -59,10 +61,22 @@ fn dvl_log_likelihood(v: vec3<f32>, m: WeightParams) -> f32 {
     return -0.5 * m.b.x * ns;
 }
 
+// weight::compass_tilt: roll and pitch of euler_from_quat with the
+// straight-line atan2/asin of trig.wgsl (the CPU's bits).
+fn compass_tilt(q: vec4<f32>) -> vec2<f32> {
+    let w = q.x;
+    let x = q.y;
+    let y = q.z;
+    let z = q.w;
+    let phi = atan2_f32(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y));
+    let s = min(max(2.0 * (w * y - z * x), -1.0), 1.0);
+    return vec2<f32>(phi, asin_f32(s));
+}
+
 // weight::compass_log_likelihood: tilt and field residuals, eq. (26),
 // roll wrapped.
 fn compass_log_likelihood(q: vec4<f32>, m: WeightParams) -> f32 {
-    let e = euler_from_quat(q);
+    let e = compass_tilt(q);
     let r = rot_quat(q);
     // R^T b_ned: element i is column i of R dotted with b_ned, left to right.
     let bn = m.c.xyz;

@@ -24,6 +24,7 @@
 //! | estimate | [`estimate`] | tree reductions: sums, max, weighted mean and covariance |
 //! | reduce | [`reduce`] | the GPU reduction kernels' twins (workgroup tree order) |
 //! | scan | [`scan`] | the GPU multi-pass scan's twin |
+//! | trig | [`trig`] | straight-line `atan2` and `asin` (the compass weight's, bit for bit the shader's) |
 
 pub mod estimate;
 pub mod gather;
@@ -36,6 +37,7 @@ pub mod reduce;
 pub mod resample;
 pub mod scan;
 pub mod store;
+pub mod trig;
 pub mod weight;
 
 /// Particles per rayon task. Fixed (not derived from the thread count), so

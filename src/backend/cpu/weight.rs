@@ -3,12 +3,13 @@
 //! constants dropped: they are common to all particles and cancel in the
 //! normalisation). One input type and one per-particle function per
 //! measurement; the predicted measurement is always the shared h(x) of
-//! [`crate::sensors`], evaluated in f32.
+//! [`crate::sensors`], evaluated in f32 (the compass's roll and pitch with the
+//! straight-line `atan2`/`asin` of [`super::trig`], the shader's bits).
 //!
 //! | measurement | h(x) | log-likelihood |
 //! |---|---|---|
 //! | DVL beams (30) | [`dvl_beam_velocities`] | `-|b - D v|^2 / (2 sigma^2)` |
-//! | compass (26) | [`compass_h`], [`compass_residual`] | `-(dphi^2 + dtheta^2) / (2 s_t^2) - |dB|^2 / (2 s_f^2)` |
+//! | compass (26) | [`compass_h`] (roll, pitch by [`compass_tilt`]), [`compass_residual`] | `-(dphi^2 + dtheta^2) / (2 s_t^2) - |dB|^2 / (2 s_f^2)` |
 //! | GPS fix | [`gps_fix_h`] | `-sum_k (z_k - p_k)^2 / (2 s_k^2)` |
 //! | pseudo-ranges (27) | [`PseudorangeLinearisation::residual`] | clock-free, see [`PseudorangeInput`] |
 //! | depth (31) | [`depth_h`] | `-(z - p_d)^2 / (2 s^2)` |
@@ -22,8 +23,12 @@
 use nalgebra::{Vector3, Vector4};
 
 use super::store::{Particles, State, IP, IQ, IV};
+use super::trig::{asin_f32, atan2_f32};
 use super::{for_each_item, CHUNK};
-use crate::sensors::compass::{compass_h, compass_residual};
+use crate::attitude::rot_quat;
+#[cfg(doc)]
+use crate::sensors::compass::compass_h;
+use crate::sensors::compass::compass_residual;
 use crate::sensors::depth::depth_h;
 #[cfg(doc)]
 use crate::sensors::dvl::dvl_beam_velocities;
@@ -145,10 +150,26 @@ pub fn dvl_log_likelihood(s: &State, m: &DvlInput) -> f32 {
     -0.5 * m.inv_var * r.norm_squared()
 }
 
-/// Compass log-likelihood of one particle.
+/// Roll and pitch of [`compass_h`] (zyx Euler angles of
+/// [`crate::attitude::euler_from_quat`], same formulas) with the
+/// straight-line [`atan2_f32`] and [`asin_f32`] of [`super::trig`], the
+/// shader's bits (libm's and WGSL's `atan2`/`asin` differ by up to a few
+/// hundred ulp, 1e-3 in a compass log-likelihood).
+#[inline]
+pub fn compass_tilt(q: &Vector4<f32>) -> (f32, f32) {
+    let (w, x, y, z) = (q[0], q[1], q[2], q[3]);
+    let phi = atan2_f32(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y));
+    let s = (2.0 * (w * y - z * x)).max(-1.0).min(1.0);
+    (phi, asin_f32(s))
+}
+
+/// Compass log-likelihood of one particle: [`compass_h`] with the roll and
+/// pitch of [`compass_tilt`].
 #[inline]
 pub fn compass_log_likelihood(s: &State, m: &CompassInput) -> f32 {
-    let (roll, pitch, b) = compass_h(&quat(s), &m.b_ned);
+    let q = quat(s);
+    let (roll, pitch) = compass_tilt(&q);
+    let b = rot_quat(&q).transpose() * m.b_ned;
     let (dr, dp, df) = compass_residual((m.roll, m.pitch, &m.field), (roll, pitch, &b));
     -0.5 * (m.inv_var_tilt * (dr * dr + dp * dp) + m.inv_var_field * df.norm_squared())
 }
