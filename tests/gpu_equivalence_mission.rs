@@ -1,5 +1,5 @@
-//! The GPU bootstrap filter against the CPU one over the quick mission
-//! (case 1, N = 512, `--init truth`), driven by the same Navigator: the
+//! The GPU bootstrap filter against the CPU one over the first [`T_END`] s
+//! of the quick mission (case 1, N = 512, `--init truth`), driven by the same Navigator: the
 //! estimates read at 10 Hz, position differences reported and bounded;
 //! a batch of two filters (B = 2) whose members equal the single runs of
 //! their filter indices; the submissions and round trips of one mission
@@ -27,8 +27,9 @@ const N: usize = 512;
 
 /// The tests share the process's GPU context and its counters: one at a time.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-/// Mission time replayed (s): the whole quick mission.
-const T_END: f64 = f64::INFINITY;
+/// Mission time replayed (s): the first 120 s of the quick mission (the
+/// whole mission takes minutes on a software adapter).
+const T_END: f64 = 120.0;
 
 fn pcfg(filter_index: u32) -> ParticleConfig {
     ParticleConfig {
@@ -139,7 +140,10 @@ fn gpu_bootstrap_follows_the_cpu_over_the_quick_mission() {
     );
     let gpu_s = t.elapsed().as_secs_f64();
     let after = ctx.counts();
-    let imu_steps = log.imu.as_ref().map_or(0, |v| v.len());
+    let imu_steps = log
+        .imu
+        .as_ref()
+        .map_or(0, |v| v.iter().filter(|r| r.t <= T_END).count());
     let subs = after.submissions - before.submissions;
     let trips = after.round_trips - before.round_trips;
     let (d, at) = max_pos_diff(&cpu, &gpu);
@@ -167,34 +171,61 @@ fn gpu_bootstrap_follows_the_cpu_over_the_quick_mission() {
     // One round trip per estimate (10 Hz), never one per IMU step.
     assert!(trips <= cpu.len() as u64 + 1, "{trips} round trips");
     assert!(trips * 5 < imu_steps as u64);
-    // Measured on lavapipe: 4.3e-1 m at worst, 1e-2 m from the first
-    // estimate on (SPEC's target is 1e-3 m: not met yet, see
-    // `gpu_bootstrap_within_a_millimetre_of_the_cpu`). This bound catches a
-    // broken GPU path (a wrong resampling decision gave 167 m).
+    // Measured on lavapipe over 120 s: 3.3e-1 m at worst; identical to
+    // 1e-6 m until t = 1.1 s, 1e-3 m from t = 7.6 s on (SPEC's target is
+    // 1e-3 m: not met yet, see `gpu_bootstrap_within_a_millimetre_of_the_cpu`).
+    // This bound catches a broken GPU path (a wrong resampling decision
+    // gave 167 m).
     assert!(d < 1.0, "GPU estimate {d} m from the CPU's at t = {at}");
 }
 
-/// SPEC's CPU-GPU equivalence target (mission estimates within 1e-3 m).
-/// Not met yet: the GPU estimate is 1e-2 m off from t = 0.1 s, which is
-/// more than rounding; ignored until found.
+/// SPEC's CPU-GPU equivalence target: every estimate within 1e-3 m of the
+/// CPU filter's, for a single filter and for both members of a batch of
+/// two. Not met yet: the position reference is re-centred at different
+/// times (CPU after every update, GPU at each read-back), so the f32
+/// offsets the GPS-fix and depth weights see differ by rounding (1e-6 m),
+/// the log-weights by ~2e-6, and from t = 0.29 s on a resampling now and
+/// then picks a different ancestor (tests/gpu_stage_debug.rs).
 #[test]
-#[ignore = "known deviation of ~1e-2 m from the first estimate (target 1e-3 m)"]
+#[ignore = "p_ref re-centring differs (CPU per update, GPU per read-back): ancestors flip from t = 0.29 s"]
 fn gpu_bootstrap_within_a_millimetre_of_the_cpu() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let Some(_) = gpu_or_skip() else { return };
     let log = mission(false, 1);
     let fcfg = FilterConfig::default();
     let init = init_from_truth(&log, &fcfg);
     let kind = ParticleKind::Bootstrap;
-    let cpu = run(
-        Box::new(ParticleFilter::new(kind, &pcfg(0), &fcfg, &init, &log.meta, 11).unwrap()),
-        &log,
-    );
+    let cpu: Vec<Vec<Estimate>> = (0..2)
+        .map(|b| {
+            run(
+                Box::new(ParticleFilter::new(kind, &pcfg(b), &fcfg, &init, &log.meta, 11).unwrap()),
+                &log,
+            )
+        })
+        .collect();
     let gpu = run(
         Box::new(GpuParticleFilter::new(kind, &pcfg(0), &fcfg, &init, &log.meta, 11).unwrap()),
         &log,
     );
-    let (d, at) = max_pos_diff(&cpu, &gpu);
-    assert!(d < 1e-3, "GPU estimate {d} m from the CPU's at t = {at}");
+    let (d, at) = max_pos_diff(&cpu[0], &gpu);
+    eprintln!("single: max |p_gpu - p_cpu| = {d:.3e} m (t = {at:.1} s)");
+    assert!(d <= 1e-3, "GPU estimate {d} m from the CPU's at t = {at}");
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let batch = BatchFilter {
+        b: Mutex::new(
+            GpuParticleBatch::new(kind, &pcfg(0), &fcfg, &init, &log.meta, 11, 2).unwrap(),
+        ),
+        seen: Arc::clone(&seen),
+        stats: FilterStats::default(),
+    };
+    run(Box::new(batch), &log);
+    let seen = seen.lock().unwrap();
+    for (b, cpu_b) in cpu.iter().enumerate() {
+        let member: Vec<Estimate> = seen.iter().map(|v| v[b].clone()).collect();
+        let (d, at) = max_pos_diff(&member, cpu_b);
+        eprintln!("batch member {b}: max |p_gpu - p_cpu| = {d:.3e} m (t = {at:.1} s)");
+        assert!(d <= 1e-3, "member {b} {d} m from the CPU's at t = {at}");
+    }
 }
 
 #[test]
