@@ -5,8 +5,9 @@
 //
 // normalize_weights: with the chain's stats [max, sum, sum_sq, n_eff] of
 // filter b, w_i <- w_i / sum and logw_i <- logw_i - (max + ln sum) (NaN ->
-// -inf); a degenerate filter (no finite maximum: every weight zero, or an
-// infinite one) gets w = 1/N (params.inv_m) and logw = -ln N (params.scalar).
+// -inf; ln by ln_positive of shared/rng.wgsl, as the CPU takes it); a
+// degenerate filter (no finite maximum: every weight zero, or an infinite
+// one) gets w = 1/N (params.inv_m) and logw = -ln N (params.scalar).
 // decide: filter b's N_eff e (1 when degenerate), degenerate = all zero or
 // e < collapse_ess (params.scalar), resample = degenerate or e <
 // ess_frac * N (N = params.stride, the dispatch runs over filters); control[4 b ..] = [e, degenerate, all_zero, r] with r = 0
@@ -18,6 +19,7 @@
 // Bindings: stats (1), weights (2), log_weights (3), control (4),
 // counters (5).
 //#import layout
+//#import rng
 
 @group(0) @binding(0) var<uniform> params: KernelParams;
 @group(0) @binding(1) var<storage, read> stats: array<f32>;
@@ -55,7 +57,7 @@ fn normalize_weights(@builtin(workgroup_id) wid: vec3<u32>,
     if is_nan_bits(l) {
         log_weights[g] = bitcast<f32>(0xFF800000u);
     } else {
-        log_weights[g] = l - (m + log(sum));
+        log_weights[g] = l - (m + ln_positive(sum));
     }
 }
 

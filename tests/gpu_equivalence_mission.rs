@@ -1,9 +1,9 @@
 //! The GPU bootstrap filter against the CPU one over the first [`T_END`] s
-//! of the quick mission (case 1, N = 512, `--init truth`), driven by the same Navigator: the
-//! estimates read at 10 Hz, position differences reported and bounded;
-//! a batch of two filters (B = 2) whose members equal the single runs of
-//! their filter indices; the submissions and round trips of one mission
-//! (no round trip per IMU step). One test body, run per backend through
+//! of the quick mission (case 1, N = 512, `--init truth`), driven by the
+//! same Navigator with the estimates read at 10 Hz: every estimate within
+//! 1e-3 m of the CPU's (SPEC), for one filter and for both members of a
+//! batch of two; the submissions and round trips of the replay (no round
+//! trip per IMU step). One driver, run per backend through
 //! `Box<dyn Filter>`.
 #![cfg(feature = "gpu")]
 
@@ -117,8 +117,13 @@ fn max_pos_diff(a: &[Estimate], b: &[Estimate]) -> (f64, f64) {
     worst
 }
 
+/// SPEC's CPU-GPU equivalence target for one filter: every estimate within
+/// 1e-3 m of the CPU filter's (measured on lavapipe: 4.8e-7 m at worst,
+/// the two populations equal bit for bit but for the estimate's own
+/// rounding); and the submissions and round trips of the replay: one round
+/// trip per 10 Hz estimate, never one per IMU step.
 #[test]
-fn gpu_bootstrap_follows_the_cpu_over_the_quick_mission() {
+fn gpu_bootstrap_within_a_millimetre_of_the_cpu() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let Some(ctx) = gpu_or_skip() else { return };
     let log = mission(false, 1);
@@ -153,42 +158,16 @@ fn gpu_bootstrap_follows_the_cpu_over_the_quick_mission() {
         cpu.len(),
         ctx.adapter_info()
     );
-    for thr in [1e-6, 1e-4, 1e-3, 1e-2, 1.0] {
-        if let Some((c, g)) = cpu
-            .iter()
-            .zip(&gpu)
-            .find(|(c, g)| (c.pos - g.pos).norm() > thr)
-        {
-            eprintln!(
-                "first |dp| > {thr:e} m at t = {:.1} s: {:.3e}",
-                c.t,
-                (c.pos - g.pos).norm()
-            );
-        }
-    }
-    let ends = (cpu.last().unwrap().pos - gpu.last().unwrap().pos).norm();
-    eprintln!("end-of-mission difference {ends:.3e} m");
     // One round trip per estimate (10 Hz), never one per IMU step.
     assert!(trips <= cpu.len() as u64 + 1, "{trips} round trips");
     assert!(trips * 5 < imu_steps as u64);
-    // Measured on lavapipe over 120 s: 3.3e-1 m at worst; identical to
-    // 1e-6 m until t = 1.1 s, 1e-3 m from t = 7.6 s on (SPEC's target is
-    // 1e-3 m: not met yet, see `gpu_bootstrap_within_a_millimetre_of_the_cpu`).
-    // This bound catches a broken GPU path (a wrong resampling decision
-    // gave 167 m).
-    assert!(d < 1.0, "GPU estimate {d} m from the CPU's at t = {at}");
+    assert!(d <= 1e-3, "GPU estimate {d} m from the CPU's at t = {at}");
 }
 
-/// SPEC's CPU-GPU equivalence target: every estimate within 1e-3 m of the
-/// CPU filter's, for a single filter and for both members of a batch of
-/// two. Not met yet: the position reference is re-centred at different
-/// times (CPU after every update, GPU at each read-back), so the f32
-/// offsets the GPS-fix and depth weights see differ by rounding (1e-6 m),
-/// the log-weights by ~2e-6, and from t = 0.29 s on a resampling now and
-/// then picks a different ancestor (tests/gpu_stage_debug.rs).
+/// The same target for a batch of two (B = 2): each member within 1e-3 m
+/// of the CPU filter of its filter index at every estimate.
 #[test]
-#[ignore = "p_ref re-centring differs (CPU per update, GPU per read-back): ancestors flip from t = 0.29 s"]
-fn gpu_bootstrap_within_a_millimetre_of_the_cpu() {
+fn gpu_batch_members_within_a_millimetre_of_the_cpu() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let Some(_) = gpu_or_skip() else { return };
     let log = mission(false, 1);
@@ -203,13 +182,6 @@ fn gpu_bootstrap_within_a_millimetre_of_the_cpu() {
             )
         })
         .collect();
-    let gpu = run(
-        Box::new(GpuParticleFilter::new(kind, &pcfg(0), &fcfg, &init, &log.meta, 11).unwrap()),
-        &log,
-    );
-    let (d, at) = max_pos_diff(&cpu[0], &gpu);
-    eprintln!("single: max |p_gpu - p_cpu| = {d:.3e} m (t = {at:.1} s)");
-    assert!(d <= 1e-3, "GPU estimate {d} m from the CPU's at t = {at}");
     let seen = Arc::new(Mutex::new(Vec::new()));
     let batch = BatchFilter {
         b: Mutex::new(
@@ -226,39 +198,7 @@ fn gpu_bootstrap_within_a_millimetre_of_the_cpu() {
         eprintln!("batch member {b}: max |p_gpu - p_cpu| = {d:.3e} m (t = {at:.1} s)");
         assert!(d <= 1e-3, "member {b} {d} m from the CPU's at t = {at}");
     }
-}
-
-#[test]
-fn batch_members_equal_their_single_runs() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    if gpu_or_skip().is_none() {
-        return;
-    }
-    let log = mission(false, 1);
-    let fcfg = FilterConfig::default();
-    let init = init_from_truth(&log, &fcfg);
-    let kind = ParticleKind::Bootstrap;
-    let seed = 11;
-    let seen = Arc::new(Mutex::new(Vec::new()));
-    let batch = BatchFilter {
-        b: Mutex::new(
-            GpuParticleBatch::new(kind, &pcfg(0), &fcfg, &init, &log.meta, seed, 2).unwrap(),
-        ),
-        seen: Arc::clone(&seen),
-        stats: FilterStats::default(),
-    };
-    run(Box::new(batch), &log);
-    let seen = seen.lock().unwrap();
-    for b in 0..2u32 {
-        let member: Vec<Estimate> = seen.iter().map(|v| v[b as usize].clone()).collect();
-        let single = run(
-            Box::new(
-                GpuParticleFilter::new(kind, &pcfg(b), &fcfg, &init, &log.meta, seed).unwrap(),
-            ),
-            &log,
-        );
-        let (d, at) = max_pos_diff(&member, &single);
-        eprintln!("batch member {b}: max |p_batch - p_single| = {d:.3e} m (t = {at:.1} s)");
-        assert!(d < 1e-3, "member {b} {d} m from its single run at t = {at}");
-    }
+    // the two members are different filters (different Philox streams)
+    let (d01, _) = max_pos_diff(&cpu[0], &cpu[1]);
+    assert!(d01 > 1e-2, "filter indices 0 and 1 gave the same estimates");
 }

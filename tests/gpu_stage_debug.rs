@@ -1,11 +1,17 @@
-//! Diagnostic: the GPU bootstrap filter against the CPU one over the first
-//! updates of the quick mission, stage by stage. One filter (B = 1) on each
-//! side is fed the same Navigator calls; around every update the whole
-//! device state is read back ([`GpuParticleBatch::debug_read`]) and
-//! compared with the CPU core: the population after the propagation, the
-//! N_eff and resampling decision, the ancestors, the log-weights and the
-//! population after the update (positions compared absolute, `p_ref +
-//! offset`, since the two re-centre at different times).
+//! The GPU bootstrap filter against the CPU one over the first updates of
+//! the quick mission, stage by stage. One filter (B = 1) on each side is
+//! fed the same Navigator calls; around every update the whole device
+//! state is read back ([`GpuParticleBatch::debug_read`]) and compared with
+//! the CPU core: the population after the propagation, the raw
+//! log-likelihoods of the measurement (bit for bit), the N_eff and
+//! resampling decision, the ancestors, the log-weights and the population
+//! after the update (positions compared absolute, `p_ref + offset`: only
+//! the CPU is asked for estimates here, so only it re-centres).
+//!
+//! This is the test that found the last CPU-GPU mismatches (the
+//! quaternion increment form, libm's atan2/asin in the compass weight,
+//! nalgebra's pairwise `norm_squared` in the DVL weight, and WGSL's `log` in
+//! the normalisation); on lavapipe every stage is now bit-identical.
 #![cfg(feature = "gpu")]
 
 mod particle_util;
@@ -105,6 +111,33 @@ fn weight_check(
         s
     };
     let ll32: Vec<f32> = (0..n).map(|i| log_likelihood(&state(i), &inp)).collect();
+    {
+        let ops = auvnav::backend::gpu::oneshot::GpuOps::shared().unwrap();
+        let g = ops
+            .weight(
+                &before.state,
+                &vec![0.0; n],
+                n as u32,
+                (before.state.len() / n) as u32,
+                &[inp.clone()],
+            )
+            .unwrap();
+        let differ = (0..n)
+            .filter(|&i| g[i].to_bits() != ll32[i].to_bits())
+            .count();
+        eprintln!(
+            "      raw {}: {differ} of {n} log-likelihoods differ in bits",
+            m.sensor()
+        );
+        // the kernels do the CPU's operations in its order: lavapipe gives
+        // the same bits; a driver that fused a multiply-add would not
+        assert_eq!(
+            differ,
+            0,
+            "{} log-likelihoods: {differ} of {n} differ",
+            m.sensor()
+        );
+    }
     let ll64: Vec<f64> = (0..n)
         .map(|i| {
             let s = state(i);
@@ -209,9 +242,7 @@ impl Filter for Twin {
         let mut after = compare(&format!("{} after", m.sensor()), &self.cpu, &g);
         after.resampled = (resampled_cpu, g.control[3] == 0.0);
         self.push(after);
-        if g.control[3] != 0.0 {
-            weight_check(&self.cpu, m, &g_before, &g);
-        }
+        weight_check(&self.cpu, m, &g_before, &g);
         Ok(out)
     }
     fn estimate(&self) -> Estimate {
@@ -230,9 +261,8 @@ impl Filter for Twin {
 
 /// Prints the stage-by-stage differences over the first `T_END` s and
 /// asserts the two stay within rounding of each other (positions within
-/// 1e-4 m, the same resampling decisions and ancestors).
+/// 1e-4 m, the same log-likelihoods, resampling decisions and ancestors).
 #[test]
-#[ignore = "diagnostic; fails at t = 0.29 s: one ancestor differs (GPS-fix log-weights 2e-6 apart, p_ref re-centred at other times)"]
 fn gpu_and_cpu_stage_by_stage() {
     let Some(_) = gpu_or_skip() else { return };
     const T_END: f64 = 2.0;

@@ -16,7 +16,7 @@
 
 use super::{map_items, CHUNK};
 
-use super::store::{Particles, State, IBA, IBG, IP, IQ, IV};
+use super::store::{Particles, State, IBA, IBG, IQ, IV};
 
 /// Block (workgroup) size of the reduction tree.
 pub const BLOCK: usize = 256;
@@ -158,26 +158,6 @@ pub fn argmax(w: &[f32]) -> usize {
         }
     }
     out.1
-}
-
-/// The weighted mean position offset (m) and the total weight:
-/// `(sum w p / sum w, sum w)`; zeros when the total is not positive.
-pub fn mean_position(p: &Particles, w: &[f32]) -> ([f32; 3], f32) {
-    let (pn, pe, pd) = (p.comp(IP), p.comp(IP + 1), p.comp(IP + 2));
-    let s = tree_sum_many(p.len(), 4, |start, len, rows| {
-        for t in 0..len {
-            let i = start + t;
-            rows[t] = w[i];
-            rows[BLOCK + t] = w[i] * pn[i];
-            rows[2 * BLOCK + t] = w[i] * pe[i];
-            rows[3 * BLOCK + t] = w[i] * pd[i];
-        }
-    });
-    if s[0] > 0.0 && s[0].is_finite() {
-        ([s[1] / s[0], s[2] / s[0], s[3] / s[0]], s[0])
-    } else {
-        ([0.0; 3], 0.0)
-    }
 }
 
 /// Weighted moments of a population (see [`weighted_moments`]).

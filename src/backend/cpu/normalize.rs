@@ -17,6 +17,7 @@ use super::estimate::{tree_max, tree_sum};
 use super::reduce::exp_nonpositive;
 use super::{for_each_item, map_items, CHUNK};
 use crate::filter::resampling::{LogWeightSummary, WeightError};
+use crate::rng::ln_positive;
 
 /// Normalise `logw` into `w` (both length N) and rewrite `logw` as the logs
 /// of the normalised weights. On [`WeightError::AllZero`] or
@@ -72,7 +73,9 @@ pub fn normalize(
     );
     // sum >= 1: the maximum contributes exp(0)
     let sum = tree_sum(w);
-    let shift = max + sum.ln();
+    // ln by the polynomial the shader shares (rng.wgsl): WGSL's `log` is
+    // accurate to a few ulp only, and differs between drivers
+    let shift = max + ln_positive(sum);
     for_each_item(
         w.chunks_mut(CHUNK).zip(logw.chunks_mut(CHUNK)).collect(),
         |(wc, lc)| {

@@ -414,6 +414,34 @@ pub fn moments_finalize(sums: &[f32], wsum: &[f32]) -> Vec<f32> {
         .collect()
 }
 
+/// The means of [`weighted_moments`] alone: `[c * segments + seg]`.
+pub fn weighted_means(
+    w: &[f32],
+    wsum: &[f32],
+    state: &[f32],
+    seg_len: usize,
+    components: usize,
+) -> Vec<f32> {
+    let segments = wsum.len();
+    let stride = seg_len * segments;
+    let blocks = block_count(seg_len, MOMENT_BLOCK);
+    let first = moments_mean(w, state, seg_len, segments, components, stride);
+    let sums = collapse_partials(first, blocks, components * segments, reduce_sum);
+    moments_finalize(&sums, wsum)
+}
+
+/// The weighted mean position offset (m, NED) of one population as the GPU
+/// reads it back at an estimate: [`segmented_sum`] of the weights, then
+/// [`weighted_means`] of the three position rows `positions` (`3 N`,
+/// north, east, down). `None` when it is not finite (all weights zero).
+pub fn position_mean(w: &[f32], positions: &[f32]) -> Option<[f32; 3]> {
+    let n = w.len();
+    let wsum = segmented_sum(w, n, 1);
+    let m = weighted_means(w, &wsum, positions, n, 3);
+    let d = [m[0], m[1], m[2]];
+    d.iter().all(|x| x.is_finite()).then_some(d)
+}
+
 /// Weighted mean and covariance of the state of each segment, in the GPU's
 /// order: means `[c * segments + seg]` (units of the components) and the
 /// upper triangle of the covariance `[q * segments + seg]` (pairs `c <= e`
@@ -429,9 +457,7 @@ pub fn weighted_moments(
     let segments = wsum.len();
     let stride = seg_len * segments;
     let blocks = block_count(seg_len, MOMENT_BLOCK);
-    let first = moments_mean(w, state, seg_len, segments, components, stride);
-    let sums = collapse_partials(first, blocks, components * segments, reduce_sum);
-    let means = moments_finalize(&sums, wsum);
+    let means = weighted_means(w, wsum, state, seg_len, components);
     let first = moments_cov(w, state, &means, seg_len, segments, components, stride);
     let pairs = components * (components + 1) / 2;
     let sums = collapse_partials(first, blocks, pairs * segments, reduce_sum);

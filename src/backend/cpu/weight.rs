@@ -143,11 +143,18 @@ pub fn dvl_beams_f32(geom: &DvlGeometry, v: &Vector3<f32>) -> Vector4<f32> {
     })
 }
 
-/// DVL log-likelihood of one particle.
+/// DVL log-likelihood of one particle, eq. (30) with a Gaussian beam noise:
+/// `-1/2 inv_var sum_i r_i^2`, the squares summed beam 0 to 3 from zero (the
+/// shader's loop; nalgebra's `norm_squared` pairs them otherwise and gave
+/// other bits for a third of the particles).
 #[inline]
 pub fn dvl_log_likelihood(s: &State, m: &DvlInput) -> f32 {
     let r = m.beams - dvl_beams_f32(&m.geom, &vel(s));
-    -0.5 * m.inv_var * r.norm_squared()
+    let mut ns = 0.0f32;
+    for k in 0..4 {
+        ns += r[k] * r[k];
+    }
+    -0.5 * m.inv_var * ns
 }
 
 /// Roll and pitch of [`compass_h`] (zyx Euler angles of

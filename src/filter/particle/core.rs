@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{ParticleConfig, ParticleKind, ResamplePolicy};
 use super::setup::ParticleSetup;
-use crate::backend::cpu::estimate::{argmax, ess, mean_position, weighted_moments, Moments};
+use crate::backend::cpu::estimate::{argmax, ess, weighted_moments, Moments};
 use crate::backend::cpu::gather::gather;
 use crate::backend::cpu::jitter::{h_opt, jitter, Kernel};
 use crate::backend::cpu::normalize::normalize;
@@ -111,6 +111,9 @@ pub struct CoreState {
     pstats: ParticleStats,
     anchor: Option<(ParticlesBits, Vec<u32>)>,
     pending: Vec<[u32; 16]>,
+    /// Reference moves decided at estimates and not yet applied.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    shifts: Vec<[u32; 3]>,
 }
 
 fn bits(v: &[f32]) -> Vec<u32> {
@@ -348,16 +351,34 @@ impl ParticleCore {
         jitter(&mut self.p, mask, k, &self.key, s);
     }
 
-    /// Move `p_ref` to the weighted mean position (rounded to f32) and
-    /// shift the particles by the opposite, so offsets stay small.
-    pub fn recenter(&mut self) {
-        let (d, sw) = mean_position(&self.p, &self.w);
-        if sw > 0.0 && d.iter().all(|x| x.is_finite()) {
-            self.p.shift_positions([-d[0], -d[1], -d[2]]);
-            for k in 0..3 {
-                self.p_ref[k] += f64::from(d[k]);
-            }
+    /// Move the position reference by `d` (m, NED; a mean offset from
+    /// [`crate::backend::cpu::reduce::position_mean`]): `p_ref += d` in f64
+    /// and every position offset, the auxiliary anchor's too, `+= -d` in
+    /// f32 (the GPU's `shift_positions`), so offsets stay small.
+    pub fn shift_reference(&mut self, d: [f32; 3]) {
+        let delta = [-d[0], -d[1], -d[2]];
+        self.p.shift_positions(delta);
+        if let Some((a, _)) = self.anchor.as_mut() {
+            a.shift_positions(delta);
         }
+        for k in 0..3 {
+            self.p_ref[k] += f64::from(d[k]);
+        }
+    }
+
+    /// The three position rows (north, east, down offsets, m) after the
+    /// reference moves `shifts` (in order), as one `3 N` array.
+    pub fn shifted_positions(&self, shifts: &[[f32; 3]]) -> Vec<f32> {
+        let mut rows = Vec::with_capacity(3 * self.n());
+        for c in 0..3 {
+            rows.extend(
+                self.p
+                    .comp(IP + c)
+                    .iter()
+                    .map(|&x| shifts.iter().fold(x, |x, d| x + -d[c])),
+            );
+        }
+        rows
     }
 
     /// Keep the current population as the auxiliary filter's anchor.
@@ -405,8 +426,9 @@ impl ParticleCore {
         }
     }
 
-    /// The dynamic state for a snapshot.
-    pub fn to_state(&self) -> CoreState {
+    /// The dynamic state for a snapshot, with the reference moves `shifts`
+    /// not yet applied.
+    pub fn to_state(&self, shifts: &[[f32; 3]]) -> CoreState {
         CoreState {
             kind: self.kind,
             pcfg: self.pcfg,
@@ -420,11 +442,13 @@ impl ParticleCore {
             pstats: self.pstats.clone(),
             anchor: self.anchor.as_ref().map(|(p, l)| (p.to_bits(), bits(l))),
             pending: self.pending.iter().map(|s| bytemuck::cast(*s)).collect(),
+            shifts: shifts.iter().map(|d| d.map(f32::to_bits)).collect(),
         }
     }
 
-    /// Restore from [`ParticleCore::to_state`] (same kind and config).
-    pub fn restore_state(&mut self, s: &CoreState) -> Result<()> {
+    /// Restore from [`ParticleCore::to_state`] (same kind and config);
+    /// gives back the reference moves not yet applied.
+    pub fn restore_state(&mut self, s: &CoreState) -> Result<Vec<[f32; 3]>> {
         if s.kind != self.kind {
             return Err(Error::param(
                 "snapshot",
@@ -463,6 +487,6 @@ impl ParticleCore {
             None => None,
         };
         self.pending = s.pending.iter().map(|b| bytemuck::cast(*b)).collect();
-        Ok(())
+        Ok(s.shifts.iter().map(|d| d.map(f32::from_bits)).collect())
     }
 }

@@ -8,10 +8,23 @@
 //! applied update is `Accepted` with `nis: None`. Between updates the
 //! population is propagated one IMU batch per call ([`Filter::predict_batch`]
 //! is one kernel call).
+//!
+//! Position reference: positions are f32 offsets from an f64 reference
+//! `p_ref`. Each estimate decides a move of the reference to the weighted
+//! mean (computed in the GPU's reduction order,
+//! [`crate::backend::cpu::reduce::position_mean`]); the move is applied
+//! before the next propagation or update, exactly when and as the GPU
+//! filter applies it after its read-back, so the two stay equal to
+//! rounding. The offsets stay small as long as estimates are asked for
+//! (the run loop asks at the output rate); a filter never asked keeps
+//! its reference, which costs f32 resolution only (about 0.5 mm at 4 km).
 
 use super::config::{ParticleConfig, ParticleKind};
 use super::core::{CoreState, ParticleCore, ParticleStats};
 use super::{auxiliary, bootstrap, mapr, mcl, regularized};
+use std::sync::Mutex;
+
+use crate::backend::cpu::reduce::position_mean;
 use crate::backend::cpu::store::Particles;
 use crate::filter::api::{Estimate, Filter, FilterStats, Measurement, Snapshot, UpdateOutcome};
 use crate::filter::config::FilterConfig;
@@ -25,6 +38,25 @@ const SNAPSHOT_VERSION: u32 = 1;
 #[derive(Debug, Clone)]
 pub struct ParticleFilter {
     core: ParticleCore,
+    shifts: PendingShifts,
+}
+
+/// Reference moves (m, NED) decided by [`Filter::estimate`] (which takes
+/// `&self`) and applied, in order, by the next call that changes the
+/// population.
+#[derive(Debug, Default)]
+struct PendingShifts(Mutex<Vec<[f32; 3]>>);
+
+impl PendingShifts {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Vec<[f32; 3]>> {
+        self.0.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+impl Clone for PendingShifts {
+    fn clone(&self) -> Self {
+        PendingShifts(Mutex::new(self.lock().clone()))
+    }
 }
 
 impl ParticleFilter {
@@ -42,6 +74,7 @@ impl ParticleFilter {
     ) -> Result<Self> {
         Ok(ParticleFilter {
             core: ParticleCore::new(kind, pcfg, fcfg, init, meta, seed)?,
+            shifts: PendingShifts::default(),
         })
     }
 
@@ -78,6 +111,14 @@ impl ParticleFilter {
     /// The position reference (m, NED).
     pub fn p_ref(&self) -> nalgebra::Vector3<f64> {
         self.core.p_ref
+    }
+
+    /// Apply the reference moves decided at estimates (see the module docs).
+    fn settle(&mut self) {
+        let shifts = std::mem::take(&mut *self.shifts.lock());
+        for d in shifts {
+            self.core.shift_reference(d);
+        }
     }
 
     fn apply(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {
@@ -129,7 +170,6 @@ impl ParticleFilter {
             }
         }
         core.end_update(base);
-        core.recenter();
         core.set_anchor();
         core.pstats.updates += 1;
         Ok(UpdateOutcome::Accepted { sensor, nis: None })
@@ -146,21 +186,30 @@ impl Filter for ParticleFilter {
     }
 
     fn predict(&mut self, imu: &ImuRow, dt: f64) -> Result<()> {
+        self.settle();
         self.core.predict_batch(&[(*imu, dt)])
     }
 
     fn predict_batch(&mut self, imu: &[(ImuRow, f64)]) -> Result<()> {
+        self.settle();
         self.core.predict_batch(imu)
     }
 
     fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {
+        self.settle();
         let outcome = self.apply(m)?;
         self.core.stats.record(&outcome);
         Ok(outcome)
     }
 
     fn estimate(&self) -> Estimate {
-        self.core.estimate()
+        let e = self.core.estimate();
+        let mut shifts = self.shifts.lock();
+        let rows = self.core.shifted_positions(&shifts);
+        if let Some(d) = position_mean(&self.core.w, &rows) {
+            shifts.push(d);
+        }
+        e
     }
 
     fn stats(&self) -> &FilterStats {
@@ -175,13 +224,15 @@ impl Filter for ParticleFilter {
         Snapshot::new(
             self.core.kind.name(),
             SNAPSHOT_VERSION,
-            &self.core.to_state(),
+            &self.core.to_state(&self.shifts.lock()),
         )
     }
 
     fn restore(&mut self, s: &Snapshot) -> Result<()> {
         let st: CoreState = s.payload(self.core.kind.name(), SNAPSHOT_VERSION)?;
-        self.core.restore_state(&st)
+        let shifts = self.core.restore_state(&st)?;
+        *self.shifts.lock() = shifts;
+        Ok(())
     }
 
     fn fork(&self) -> Result<Box<dyn Filter>> {

@@ -15,11 +15,13 @@
 //! the output rate.
 //!
 //! Position reference: each filter's particle positions are offsets from
-//! its own f64 reference `p_ref[b]`. The CPU filter moves `p_ref` to the
-//! weighted mean after every update; here the move happens at each
+//! its own f64 reference `p_ref[b]`, moved to the weighted mean at each
 //! read-back (the host knows the mean only then): `p_ref += d` in f64 and
-//! the particles shift by `-d` at the start of the next submission. Both
-//! keep the offsets small; they differ by rounding only.
+//! the particles shift by `-d` at the start of the next submission. The
+//! CPU filter moves its reference at the same moments with the same `d`
+//! (its estimate computes the mean in this reduction order and applies
+//! the move before its next propagation or update), so the two
+//! populations stay equal to rounding.
 //!
 //! Supported on the device: the bootstrap filter (SIR or SIS with
 //! resampling when `N_eff < ess_threshold N`, roughening, the kernel-floor
