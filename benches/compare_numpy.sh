@@ -12,11 +12,12 @@ for t in 1 2; do
   ./target/release/auvnav bench --filter bootstrap --n 1000,10000,100000,1000000 \
     --backend cpu,gpu --threads "$t" --repeats 5 --out "$out/bench-${t}t.json" --quiet || true
 done
-"$py" benches/numpy_bootstrap.py --n 1000000 --reps 10 --json "$out/numpy-bootstrap-1e6.json"
+"$py" benches/numpy_bootstrap.py --n 1000,10000,100000,1000000 --reps 10 --json "$out/numpy-bootstrap-1e6.json"
 "$py" - "$out" <<'PY'
 import json, sys
 d = sys.argv[1]
-np_ns = json.load(open(f"{d}/numpy-bootstrap-1e6.json"))["records"][0]["step_ns_per_particle"]
+np_ns = [r for r in json.load(open(f"{d}/numpy-bootstrap-1e6.json"))["records"]
+         if r["n"] == 1000000][0]["step_ns_per_particle"]
 for t in (1, 2):
     rec = [r for r in json.load(open(f"{d}/bench-{t}t.json"))["records"]
            if r["backend"] == "cpu" and r["n"] == 1000000][0]

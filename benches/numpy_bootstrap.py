@@ -9,8 +9,9 @@ The step is the one `benches/particle.rs` times as `step`:
      (quaternion increment, averaged gravity, Heun velocity, trapezoid
      position), float32 arrays, structure of arrays;
   2. weight by a DVL row (four beams, eq. (30)), log-domain;
-  3. normalise (max, exp, sum) and resample by `particles.resampling.systematic`
-     (numba-compiled inverse CDF), then gather.
+  3. normalise (`particles.resampling.exp_and_normalise`: max, exp, sum, in
+     float64) and resample by `particles.resampling.systematic` (numba-compiled
+     inverse CDF), then gather.
 If `particles` is not importable it falls back to numpy's own systematic
 resampling (searchsorted) and says so.
 
@@ -35,11 +36,21 @@ try:
     def systematic(W, M, rng):
         return pres.systematic(W, M=M)
 
+    def normalise(logw):
+        # the package's own log-domain normalisation, in float64: its
+        # inverse_cdf has no bounds check and runs off the end of W when
+        # float32-normalised weights sum to slightly less than 1
+        return pres.exp_and_normalise(logw.astype(np.float64))
+
     RESAMPLER = "particles.resampling.systematic"
 except Exception:  # pragma: no cover - fallback
     def systematic(W, M, rng):
         u = (rng.random() + np.arange(M)) / M
         return np.minimum(np.searchsorted(np.cumsum(W), u), len(W) - 1)
+
+    def normalise(logw):
+        w = np.exp(logw.astype(np.float64) - logw.max())
+        return w / w.sum()
 
     RESAMPLER = "numpy searchsorted (particles not importable)"
 
@@ -132,9 +143,8 @@ def weight_dvl(x, beams):
 def step(x, beams, rng):
     propagate(x, (0.0, 0.0, -9.81), (0.0, 0.0, 0.0), rng)
     logw = weight_dvl(x, beams)
-    w = np.exp(logw - logw.max())
-    w /= w.sum()
-    a = systematic(w.astype(np.float64), len(w), rng)
+    w = normalise(logw)
+    a = systematic(w, len(w), rng)
     for k in x:
         x[k] = x[k][a]
 
