@@ -61,7 +61,7 @@ fn dvl_log_likelihood(v: vec3<f32>, m: WeightParams) -> f32 {
     return -0.5 * m.b.x * ns;
 }
 
-// weight::compass_tilt: roll and pitch of euler_from_quat with the
+// weight::compass_tilt: roll and pitch of attitude::euler_from_quat with the
 // straight-line atan2/asin of trig.wgsl (the CPU's bits).
 fn compass_tilt(q: vec4<f32>) -> vec2<f32> {
     let w = q.x;

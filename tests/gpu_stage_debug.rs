@@ -91,6 +91,20 @@ fn compare(what: &str, cpu: &ParticleFilter, g: &DebugState) -> Diff {
 /// taking them relative to the best particle) against the CPU's weight
 /// function in f32 and in f64 on the same (GPU) states; printed over the
 /// particles of normalised weight above 1e-4 / N.
+/// The weight kernel's log-likelihoods of `m` for the population of `g`.
+fn gpu_log_likelihoods(g: &DebugState, m: &auvnav::backend::cpu::weight::WeightInput) -> Vec<f32> {
+    let ops = auvnav::backend::gpu::oneshot::GpuOps::shared().unwrap();
+    let n = g.log_weights.len();
+    ops.weight(
+        &g.state,
+        &vec![0.0; n],
+        n as u32,
+        (g.state.len() / n) as u32,
+        std::slice::from_ref(m),
+    )
+    .unwrap()
+}
+
 fn weight_check(
     cpu: &ParticleFilter,
     m: &Measurement<'_>,
@@ -112,16 +126,7 @@ fn weight_check(
     };
     let ll32: Vec<f32> = (0..n).map(|i| log_likelihood(&state(i), &inp)).collect();
     {
-        let ops = auvnav::backend::gpu::oneshot::GpuOps::shared().unwrap();
-        let g = ops
-            .weight(
-                &before.state,
-                &vec![0.0; n],
-                n as u32,
-                (before.state.len() / n) as u32,
-                &[inp.clone()],
-            )
-            .unwrap();
+        let g = gpu_log_likelihoods(before, &inp);
         let differ = (0..n)
             .filter(|&i| g[i].to_bits() != ll32[i].to_bits())
             .count();
@@ -174,7 +179,6 @@ fn weight_check(
         c64 = c64.max((c - e).abs());
     }
     if let WeightInput::Compass(c) = &inp {
-        let ops = auvnav::backend::gpu::oneshot::GpuOps::shared().unwrap();
         for (name, tilt, field) in [
             ("tilt", c.inv_var_tilt, 0.0),
             ("field", 0.0, c.inv_var_field),
@@ -183,15 +187,7 @@ fn weight_check(
             c2.inv_var_tilt = tilt;
             c2.inv_var_field = field;
             let inp2 = WeightInput::Compass(c2);
-            let g = ops
-                .weight(
-                    &before.state,
-                    &vec![0.0; n],
-                    n as u32,
-                    (before.state.len() / n) as u32,
-                    &[inp2.clone()],
-                )
-                .unwrap();
+            let g = gpu_log_likelihoods(before, &inp2);
             let mut worst = 0.0f64;
             for i in 0..n {
                 if after.weights[i] < 1e-4 / n as f32 {

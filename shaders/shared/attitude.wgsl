@@ -78,20 +78,6 @@ fn wrap_angle(a: f32) -> f32 {
     return x;
 }
 
-// zyx Euler angles (roll, pitch, yaw) of a unit quaternion
-// (attitude::euler_from_quat): pitch in [-pi/2, pi/2].
-fn euler_from_quat(q: vec4<f32>) -> vec3<f32> {
-    let w = q.x;
-    let x = q.y;
-    let y = q.z;
-    let z = q.w;
-    let phi = atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y));
-    let s = min(max(2.0 * (w * y - z * x), -1.0), 1.0);
-    let theta = asin(s);
-    let psi = atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z));
-    return vec3<f32>(phi, theta, psi);
-}
-
 // Unit quaternion of zyx Euler angles (attitude::quat_from_euler).
 fn quat_from_euler(phi: f32, theta: f32, psi: f32) -> vec4<f32> {
     let sf = sin(phi * 0.5);

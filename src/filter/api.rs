@@ -525,7 +525,11 @@ pub trait Filter: Send {
     /// Apply one measurement at the current time.
     fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome>;
 
-    /// The current estimate.
+    /// The current estimate. It leaves the estimate of the state unchanged,
+    /// but a particle filter moves its f32 position reference to the mean
+    /// here (CPU and GPU alike, applied before the next call that changes
+    /// the population), so the last bits of a particle filter's later
+    /// estimates depend on how often this is called.
     fn estimate(&self) -> Estimate;
 
     /// What the filter has counted so far.
