@@ -157,7 +157,10 @@ fn filters_are_bit_identical_for_one_and_two_threads() {
 }
 
 /// A snapshot taken after 15 s, written as JSON and restored into a fresh
-/// filter, continues for 10 s with bit-identical estimates.
+/// filter, continues for 10 s with bit-identical estimates. Estimates are
+/// asked for every 10 samples on both sides, and the snapshot is taken
+/// right after one, so it carries a reference move not yet applied (and,
+/// for the auxiliary filter, an anchor that the move must shift too).
 #[test]
 fn snapshot_restore_resumes_bit_identically() {
     let log = mission(false, 1);
@@ -170,9 +173,13 @@ fn snapshot_restore_resumes_bit_identically() {
             .into_iter()
             .filter(|s| s.t() <= t0 + 25.0)
             .partition(|s| s.t() <= t0 + 15.0);
-        for s in first {
+        for (k, s) in first.into_iter().enumerate() {
             nav.push(s).unwrap();
+            if k % 10 == 9 {
+                nav.estimate();
+            }
         }
+        nav.estimate();
         let snap = Snapshot::from_json(&nav.snapshot().unwrap().to_json().unwrap()).unwrap();
         let mut other = Navigator::new(
             Box::new(filter(kind, 600, &log)),
@@ -180,9 +187,13 @@ fn snapshot_restore_resumes_bit_identically() {
         )
         .unwrap();
         other.restore(&snap).unwrap();
-        for s in rest {
+        for (k, s) in rest.into_iter().enumerate() {
             nav.push(s).unwrap();
             other.push(s).unwrap();
+            if k % 10 == 9 {
+                nav.estimate();
+                other.estimate();
+            }
         }
         let (a, b) = (nav.estimate(), other.estimate());
         assert_eq!(a.pos, b.pos, "{kind}");
