@@ -28,9 +28,6 @@
 @group(0) @binding(4) var<storage, read_write> control: array<f32>;
 @group(0) @binding(5) var<storage, read_write> counters: array<u32>;
 
-const LOWEST: f32 = -3.40282347e+38;
-const HIGHEST: f32 = 3.40282347e+38;
-
 fn degenerate_max(m: f32) -> bool {
     return !(m > LOWEST && m < HIGHEST);
 }

@@ -30,22 +30,6 @@ var<workgroup> tree: array<f32, WG>;
 const GROUP: u32 = 8u;
 var<workgroup> group_tree: array<array<f32, GROUP>, WG>;
 
-// The most negative and most positive finite f32 (reduce::LOWEST, HIGHEST).
-const LOWEST: f32 = -3.40282347e+38;
-const HIGHEST: f32 = 3.40282347e+38;
-
-// Log-weight with NaN and -inf as LOWEST, +inf as HIGHEST (reduce::sanitize).
-fn sanitize(x: f32) -> f32 {
-    let bits = bitcast<u32>(x);
-    if is_nan_bits(x) || bits == 0xFF800000u {
-        return LOWEST;
-    }
-    if bits == 0x7F800000u {
-        return HIGHEST;
-    }
-    return x;
-}
-
 // Max tree over tree[0..WG] (reduce::tree_max); the result in tree[0].
 fn tree_max(lid: u32) {
     for (var s = WG / 2u; s > 0u; s = s >> 1u) {
@@ -207,40 +191,43 @@ fn weight_stats(@builtin(workgroup_id) wid: vec3<u32>,
 fn moments_mean(@builtin(workgroup_id) wid: vec3<u32>,
                 @builtin(num_workgroups) nwg: vec3<u32>,
                 @builtin(local_invocation_index) lid: u32) {
-    let g = group_index(wid, nwg);
-    if g >= params.dims.groups {
+    // workgroup gc: block g of the dispatch's blocks x segments, channel
+    // group gc / (blocks x segments) (one tree per workgroup: a barrier in
+    // a loop of data-dependent length leaks memory on llvmpipe)
+    let gc = group_index(wid, nwg);
+    if gc >= params.dims.groups {
         return;
     }
+    let base = params.dims.segments * params.dims.blocks;
+    let g = gc % base;
+    let c0 = (gc / base) * GROUP;
     let n = params.dims.seg_len;
     let seg = g / params.dims.blocks;
     let blk = g % params.dims.blocks;
     let first = blk * MOMENT_BLOCK + lid;
     let d = params.components;
-    for (var c0 = 0u; c0 < d; c0 += GROUP) {
-        workgroupBarrier();
-        for (var j = 0u; j < GROUP; j++) {
-            var acc = 0.0;
-            if c0 + j < d {
-                for (var r = 0u; r < MOMENT_PER_THREAD; r++) {
-                    let i = first + r * WG;
-                    if i < n {
-                        let p = seg * n + i;
-                        let v = in_a[p] * in_b[(c0 + j) * params.stride + p];
-                        if r == 0u {
-                            acc = v;
-                        } else {
-                            acc = acc + v;
-                        }
+    for (var j = 0u; j < GROUP; j++) {
+        var acc = 0.0;
+        if c0 + j < d {
+            for (var r = 0u; r < MOMENT_PER_THREAD; r++) {
+                let i = first + r * WG;
+                if i < n {
+                    let p = seg * n + i;
+                    let v = in_a[p] * in_b[(c0 + j) * params.stride + p];
+                    if r == 0u {
+                        acc = v;
+                    } else {
+                        acc = acc + v;
                     }
                 }
             }
-            group_tree[lid][j] = acc;
         }
-        tree_sum_group(lid);
-        if lid == 0u {
-            for (var j = 0u; j < GROUP && c0 + j < d; j++) {
-                out[((c0 + j) * params.dims.segments + seg) * params.dims.blocks + blk] = group_tree[0][j];
-            }
+        group_tree[lid][j] = acc;
+    }
+    tree_sum_group(lid);
+    if lid == 0u {
+        for (var j = 0u; j < GROUP && c0 + j < d; j++) {
+            out[((c0 + j) * params.dims.segments + seg) * params.dims.blocks + blk] = group_tree[0][j];
         }
     }
 }
@@ -270,53 +257,59 @@ fn moments_finalize(@builtin(workgroup_id) wid: vec3<u32>,
 fn moments_cov(@builtin(workgroup_id) wid: vec3<u32>,
                @builtin(num_workgroups) nwg: vec3<u32>,
                @builtin(local_invocation_index) lid: u32) {
-    let g = group_index(wid, nwg);
-    if g >= params.dims.groups {
+    // workgroups as in moments_mean, one group of GROUP pairs each
+    let gc = group_index(wid, nwg);
+    if gc >= params.dims.groups {
         return;
     }
+    let base = params.dims.segments * params.dims.blocks;
+    let g = gc % base;
+    let q0 = (gc / base) * GROUP;
     let n = params.dims.seg_len;
     let seg = g / params.dims.blocks;
     let blk = g % params.dims.blocks;
     let first = blk * MOMENT_BLOCK + lid;
     let d = params.components;
     let pairs = d * (d + 1u) / 2u;
-    // (c, e) of pair q, walked in order.
+    // (c, e) of pair q0: row c holds the pairs (c, c .. d - 1)
     var c = 0u;
-    var e = 0u;
-    for (var q0 = 0u; q0 < pairs; q0 += GROUP) {
-        workgroupBarrier();
-        for (var j = 0u; j < GROUP; j++) {
-            var acc = 0.0;
-            if q0 + j < pairs {
-                let mc = in_c[c * params.dims.segments + seg];
-                let me = in_c[e * params.dims.segments + seg];
-                for (var r = 0u; r < MOMENT_PER_THREAD; r++) {
-                    let i = first + r * WG;
-                    if i < n {
-                        let p = seg * n + i;
-                        let dc = in_b[c * params.stride + p] - mc;
-                        let de = in_b[e * params.stride + p] - me;
-                        let v = (in_a[p] * dc) * de;
-                        if r == 0u {
-                            acc = v;
-                        } else {
-                            acc = acc + v;
-                        }
+    var rest = q0;
+    while c < d && rest >= d - c {
+        rest -= d - c;
+        c++;
+    }
+    var e = c + rest;
+    for (var j = 0u; j < GROUP; j++) {
+        var acc = 0.0;
+        if q0 + j < pairs {
+            let mc = in_c[c * params.dims.segments + seg];
+            let me = in_c[e * params.dims.segments + seg];
+            for (var r = 0u; r < MOMENT_PER_THREAD; r++) {
+                let i = first + r * WG;
+                if i < n {
+                    let p = seg * n + i;
+                    let dc = in_b[c * params.stride + p] - mc;
+                    let de = in_b[e * params.stride + p] - me;
+                    let v = (in_a[p] * dc) * de;
+                    if r == 0u {
+                        acc = v;
+                    } else {
+                        acc = acc + v;
                     }
                 }
             }
-            group_tree[lid][j] = acc;
-            e++;
-            if e == d {
-                c++;
-                e = c;
-            }
         }
-        tree_sum_group(lid);
-        if lid == 0u {
-            for (var j = 0u; j < GROUP && q0 + j < pairs; j++) {
-                out[((q0 + j) * params.dims.segments + seg) * params.dims.blocks + blk] = group_tree[0][j];
-            }
+        group_tree[lid][j] = acc;
+        e++;
+        if e == d {
+            c++;
+            e = c;
+        }
+    }
+    tree_sum_group(lid);
+    if lid == 0u {
+        for (var j = 0u; j < GROUP && q0 + j < pairs; j++) {
+            out[((q0 + j) * params.dims.segments + seg) * params.dims.blocks + blk] = group_tree[0][j];
         }
     }
 }

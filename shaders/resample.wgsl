@@ -31,6 +31,7 @@
 @group(0) @binding(5) var<storage, read_write> state_out: array<f32>;
 @group(0) @binding(6) var<storage, read> stats: array<f32>;
 @group(0) @binding(7) var<storage, read_write> log_weights: array<f32>;
+@group(0) @binding(8) var<storage, read> mapr_state: array<u32>;
 
 // Slot index over all segments, or WG * groups past the end.
 fn slot(wid: vec3<u32>, nwg: vec3<u32>, lid: u32) -> u32 {
@@ -69,8 +70,8 @@ fn usable(total: f32) -> bool {
 }
 
 // Stratified/systematic position (resampling::strata).
-fn strata_position(i: u32, u: f32, total: f32) -> f32 {
-    let step = total * params.inv_m;
+fn strata_position(i: u32, u: f32, total: f32, inv_m: f32) -> f32 {
+    let step = total * inv_m;
     return min((f32(i) + u) * step, below(total));
 }
 
@@ -91,7 +92,7 @@ fn systematic(@builtin(workgroup_id) wid: vec3<u32>,
     var a = i;
     if usable(total) && wants_resample(seg, n) {
         let u = u32_to_unit_f32(philox4x32_10(philox_counter(0u, params.rng.step, params.stream), segment_key(seg)).x);
-        a = search_cdf(base, n, strata_position(i, u, total));
+        a = search_cdf(base, n, strata_position(i, u, total, params.inv_m));
     }
     ancestors[g] = a;
 }
@@ -113,7 +114,7 @@ fn stratified(@builtin(workgroup_id) wid: vec3<u32>,
     var a = i;
     if usable(total) && wants_resample(seg, n) {
         let u = u32_to_unit_f32(philox4x32_10(philox_counter(i, params.rng.step, params.stream), segment_key(seg)).x);
-        a = search_cdf(base, n, strata_position(i, u, total));
+        a = search_cdf(base, n, strata_position(i, u, total, params.inv_m));
     }
     ancestors[g] = a;
 }
@@ -214,4 +215,41 @@ fn reset_weights(@builtin(workgroup_id) wid: vec3<u32>,
     if wants_resample(g / n, n) {
         log_weights[g] = 0.0;
     }
+}
+
+// MAPR's partial resampling (backend::cpu::resample::resample with M = m
+// outputs): slot j < m of filter seg (m = its MAPR_COUNT) draws from the
+// CDF of the kept weights (binding 1) by scheme params.n_iter (0
+// systematic, 1 stratified, 2 multinomial) with 1 / m computed here; the
+// other slots are left as they are.
+@compute @workgroup_size(WG)
+fn partial_resample(@builtin(workgroup_id) wid: vec3<u32>,
+                    @builtin(num_workgroups) nwg: vec3<u32>,
+                    @builtin(local_invocation_index) lid: u32) {
+    let g = slot(wid, nwg, lid);
+    let n = params.dims.seg_len;
+    if g >= n * params.dims.segments {
+        return;
+    }
+    let seg = g / n;
+    let j = g % n;
+    let m = mapr_state[MAPR_WORDS * seg + MAPR_COUNT];
+    if j >= m {
+        return;
+    }
+    let base = seg * n;
+    let total = cdf[base + n - 1u];
+    var a = 0u;
+    if usable(total) {
+        let inv_m = 1.0 / f32(m);
+        let scheme = params.n_iter;
+        let word = select(j, 0u, scheme == 0u);
+        let u = u32_to_unit_f32(philox4x32_10(philox_counter(word, params.rng.step, params.stream), segment_key(seg)).x);
+        var x = min(u * total, below(total));
+        if scheme < 2u {
+            x = strata_position(j, u, total, inv_m);
+        }
+        a = search_cdf(base, n, x);
+    }
+    ancestors[g] = a;
 }

@@ -1,4 +1,4 @@
-//! The GPU bootstrap filter against the CPU one over the first [`T_END`] s
+//! The GPU bootstrap and MAPR filters against the CPU ones over the first [`T_END`] s
 //! of the quick mission (case 1, N = 512, `--init truth`), driven by the
 //! same Navigator with the estimates read at 10 Hz: every estimate within
 //! 1e-3 m of the CPU's (SPEC), for one filter and for both members of a
@@ -124,12 +124,23 @@ fn max_pos_diff(a: &[Estimate], b: &[Estimate]) -> (f64, f64) {
 /// trip per 10 Hz estimate, never one per IMU step.
 #[test]
 fn gpu_bootstrap_within_a_millimetre_of_the_cpu() {
+    single_within_a_millimetre(ParticleKind::Bootstrap);
+}
+
+/// The same for MAPR (nomination, partial resampling, kernel and
+/// measurement draws all on the device; measured on lavapipe: see the
+/// printed line).
+#[test]
+fn gpu_mapr_within_a_millimetre_of_the_cpu() {
+    single_within_a_millimetre(ParticleKind::Mapr);
+}
+
+fn single_within_a_millimetre(kind: ParticleKind) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let Some(ctx) = gpu_or_skip() else { return };
     let log = mission(false, 1);
     let fcfg = FilterConfig::default();
     let init = init_from_truth(&log, &fcfg);
-    let kind = ParticleKind::Bootstrap;
     let seed = 11;
     let t = std::time::Instant::now();
     let cpu = run(
@@ -153,7 +164,7 @@ fn gpu_bootstrap_within_a_millimetre_of_the_cpu() {
     let trips = after.round_trips - before.round_trips;
     let (d, at) = max_pos_diff(&cpu, &gpu);
     eprintln!(
-        "bootstrap N = {N}, {} estimates, {imu_steps} IMU samples: max |p_gpu - p_cpu| = {d:.3e} m \
+        "{kind} N = {N}, {} estimates, {imu_steps} IMU samples: max |p_gpu - p_cpu| = {d:.3e} m \
          (t = {at:.1} s); CPU {cpu_s:.1} s, GPU ({}) {gpu_s:.1} s; {subs} submissions, {trips} round trips",
         cpu.len(),
         ctx.adapter_info()
@@ -168,12 +179,21 @@ fn gpu_bootstrap_within_a_millimetre_of_the_cpu() {
 /// of the CPU filter of its filter index at every estimate.
 #[test]
 fn gpu_batch_members_within_a_millimetre_of_the_cpu() {
+    batch_within_a_millimetre(ParticleKind::Bootstrap);
+}
+
+/// The same for a batch of two MAPR filters.
+#[test]
+fn gpu_mapr_batch_members_within_a_millimetre_of_the_cpu() {
+    batch_within_a_millimetre(ParticleKind::Mapr);
+}
+
+fn batch_within_a_millimetre(kind: ParticleKind) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let Some(_) = gpu_or_skip() else { return };
     let log = mission(false, 1);
     let fcfg = FilterConfig::default();
     let init = init_from_truth(&log, &fcfg);
-    let kind = ParticleKind::Bootstrap;
     let cpu: Vec<Vec<Estimate>> = (0..2)
         .map(|b| {
             run(
@@ -195,7 +215,7 @@ fn gpu_batch_members_within_a_millimetre_of_the_cpu() {
     for (b, cpu_b) in cpu.iter().enumerate() {
         let member: Vec<Estimate> = seen.iter().map(|v| v[b].clone()).collect();
         let (d, at) = max_pos_diff(&member, cpu_b);
-        eprintln!("batch member {b}: max |p_gpu - p_cpu| = {d:.3e} m (t = {at:.1} s)");
+        eprintln!("{kind} batch member {b}: max |p_gpu - p_cpu| = {d:.3e} m (t = {at:.1} s)");
         assert!(d <= 1e-3, "member {b} {d} m from the CPU's at t = {at}");
     }
     // the two members are different filters (different Philox streams)

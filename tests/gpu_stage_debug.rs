@@ -255,17 +255,12 @@ impl Filter for Twin {
     }
 }
 
-/// Prints the stage-by-stage differences over the first `T_END` s and
-/// asserts the two stay within rounding of each other (positions within
-/// 1e-4 m, the same log-likelihoods, resampling decisions and ancestors).
-#[test]
-fn gpu_and_cpu_stage_by_stage() {
-    let Some(_) = gpu_or_skip() else { return };
-    const T_END: f64 = 2.0;
+/// Runs the twin over the first `t_end` s and prints the differences at
+/// every update.
+fn stage_by_stage(kind: ParticleKind, t_end: f64) -> Vec<Diff> {
     let log = mission(false, 1);
     let fcfg = FilterConfig::default();
     let init = init_from_truth(&log, &fcfg);
-    let kind = ParticleKind::Bootstrap;
     let pcfg = ParticleConfig {
         particles: N,
         ..ParticleConfig::default()
@@ -281,11 +276,11 @@ fn gpu_and_cpu_stage_by_stage() {
     let mut nav = Navigator::new(Box::new(twin), NavigatorConfig::default()).unwrap();
     for s in samples(&log, init.t)
         .into_iter()
-        .take_while(|s| s.t() <= T_END)
+        .take_while(|s| s.t() <= t_end)
     {
         nav.push(s).unwrap();
     }
-    let diffs = diffs.lock().unwrap();
+    let diffs = diffs.lock().unwrap().clone();
     for d in diffs.iter() {
         eprintln!(
             "t = {:.3} {:<16} |dp| {:.2e} m |dv| {:.2e} |dq| {:.2e} |dlogw| {:.2e} \
@@ -302,11 +297,39 @@ fn gpu_and_cpu_stage_by_stage() {
             d.ancestors_differ
         );
     }
+    diffs
+}
+
+/// Prints the stage-by-stage differences over the first 2 s and asserts
+/// the two stay within rounding of each other (positions within 1e-4 m,
+/// the same log-likelihoods, resampling decisions and ancestors).
+#[test]
+fn gpu_and_cpu_stage_by_stage() {
+    let Some(_) = gpu_or_skip() else { return };
+    let diffs = stage_by_stage(ParticleKind::Bootstrap, 2.0);
     for d in diffs.iter() {
         // the ancestor buffers are compared only where both just resampled
         let both = d.resampled.0 && d.resampled.1;
         assert!(
             d.pos < 1e-4 && d.resampled.0 == d.resampled.1 && !(both && d.ancestors_differ > 0),
+            "first divergence: {d:?}"
+        );
+    }
+}
+
+/// The same for MAPR over the first 2 s (its partial resampling at every
+/// update: nomination, replacement weight, kernel, moves): the
+/// log-weights equal bit for bit after every update, the positions within
+/// 1e-4 m, the same full-resampling decisions. (The ancestor buffers hold
+/// different things on the two sides here and are not compared.)
+#[test]
+fn gpu_and_cpu_mapr_stage_by_stage() {
+    let Some(_) = gpu_or_skip() else { return };
+    let diffs = stage_by_stage(ParticleKind::Mapr, 2.0);
+    assert!(diffs.len() > 20, "{} comparisons", diffs.len());
+    for d in diffs.iter() {
+        assert!(
+            d.pos < 1e-4 && d.logw == 0.0 && d.resampled.0 == d.resampled.1,
             "first divergence: {d:?}"
         );
     }

@@ -78,22 +78,6 @@ fn wrap_angle(a: f32) -> f32 {
     return x;
 }
 
-// Unit quaternion of zyx Euler angles (attitude::quat_from_euler).
-fn quat_from_euler(phi: f32, theta: f32, psi: f32) -> vec4<f32> {
-    let sf = sin(phi * 0.5);
-    let cf = cos(phi * 0.5);
-    let st = sin(theta * 0.5);
-    let ct = cos(theta * 0.5);
-    let sp = sin(psi * 0.5);
-    let cp = cos(psi * 0.5);
-    return vec4<f32>(
-        cf * ct * cp + sf * st * sp,
-        sf * ct * cp - cf * st * sp,
-        cf * st * cp + sf * ct * sp,
-        cf * ct * sp - sf * st * cp,
-    );
-}
-
 // q / |q| (14), identity for a zero or non-finite norm (backend::cpu::propagate::quat_unit; used by
 // propagate, jitter and mapr).
 fn quat_unit(q: vec4<f32>) -> vec4<f32> {

@@ -142,6 +142,16 @@ struct MoveKernel {
     l: array<vec4<f32>, 57>,
 }
 
+// MAPR's per-filter state (mapr.wgsl, resample.wgsl::partial_resample;
+// layout::MAPR_WORDS u32 words per filter): the replacement count m, the
+// radix select's key prefix and the rank still to find in it, and the
+// replacements' log-weight (f32 bits).
+const MAPR_WORDS: u32 = 8u;
+const MAPR_COUNT: u32 = 0u;
+const MAPR_PREFIX: u32 = 1u;
+const MAPR_REMAINING: u32 = 2u;
+const MAPR_LOG_WEIGHT: u32 = 3u;
+
 // Linear workgroup index of a 1-D or 2-D dispatch grid.
 fn group_index(wid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return wid.x + wid.y * nwg.x;
@@ -155,4 +165,20 @@ fn is_nan_bits(x: f32) -> bool {
 // Finite test on the bits (neither inf nor NaN).
 fn is_finite_bits(x: f32) -> bool {
     return (bitcast<u32>(x) & 0x7F800000u) != 0x7F800000u;
+}
+
+// The most negative and most positive finite f32 (reduce::LOWEST, HIGHEST).
+const LOWEST: f32 = -3.40282347e+38;
+const HIGHEST: f32 = 3.40282347e+38;
+
+// Log-weight with NaN and -inf as LOWEST, +inf as HIGHEST (reduce::sanitize).
+fn sanitize(x: f32) -> f32 {
+    let bits = bitcast<u32>(x);
+    if is_nan_bits(x) || bits == 0xFF800000u {
+        return LOWEST;
+    }
+    if bits == 0x7F800000u {
+        return HIGHEST;
+    }
+    return x;
 }

@@ -99,6 +99,25 @@ fn jitter_particle(s: ptr<function, array<f32, 16>>, particle: u32, step: u32, k
     }
 }
 
+// inject::half_angle_cos_sin: (cos(a / 2), sin(a / 2)) by cos_sin_turn.
+fn half_angle_cos_sin(a: f32) -> vec2<f32> {
+    let u = a * 0.07957747f;
+    return cos_sin_turn(select(u, u + 1.0, u < 0.0));
+}
+
+// inject::quat_from_euler_f32: zyx Euler angles to a unit quaternion.
+fn quat_from_euler_f32(phi: f32, theta: f32, psi: f32) -> vec4<f32> {
+    let f = half_angle_cos_sin(phi);
+    let t = half_angle_cos_sin(theta);
+    let p = half_angle_cos_sin(psi);
+    return vec4<f32>(
+        f.x * t.x * p.x + f.y * t.y * p.y,
+        f.y * t.x * p.x - f.x * t.y * p.y,
+        f.x * t.y * p.x + f.y * t.x * p.y,
+        f.x * t.x * p.y - f.y * t.y * p.x,
+    );
+}
+
 // inject::inject_particle: draw the pinned sub-state (k.pin != 0).
 fn inject_particle(s: ptr<function, array<f32, 16>>, particle: u32, step: u32, key: vec2<u32>, k: MoveKernel) {
     let n = normals4(key, particle, step, STREAM_INJECT);
@@ -121,7 +140,12 @@ fn inject_particle(s: ptr<function, array<f32, 16>>, particle: u32, step: u32, k
             k.pin_a.y + k.pin_b.y * n.y,
             k.pin_a.z + k.pin_b.z * n.z,
         );
-        let q = quat_from_euler(e.x, e.y, e.z);
+        var q = quat_from_euler_f32(e.x, e.y, e.z);
+        // sign-consistent with the particle's quaternion (inject::inject_particle)
+        let dot = (*s)[MV_IQ] * q.x + (*s)[MV_IQ + 1u] * q.y + (*s)[MV_IQ + 2u] * q.z + (*s)[MV_IQ + 3u] * q.w;
+        if dot < 0.0 {
+            q = -q;
+        }
         (*s)[MV_IQ] = q.x;
         (*s)[MV_IQ + 1u] = q.y;
         (*s)[MV_IQ + 2u] = q.z;

@@ -19,8 +19,8 @@ use nalgebra::Vector3;
 
 use super::store::{Particles, State, IP, IQ, IV};
 use super::{for_each_item, RngKey, CHUNK};
-use crate::attitude::quat_from_euler;
 use crate::backend::streams;
+use crate::rng::cos_sin_turn;
 
 /// A sub-state pinned by a measurement, with its distribution (f32,
 /// positions relative to `p_ref`).
@@ -49,6 +49,34 @@ pub enum Pinned {
     },
 }
 
+/// `1 / (4 pi)` in f32: turns per radian of a half angle.
+const INV_4PI: f32 = 0.079_577_47;
+
+/// `(cos(a / 2), sin(a / 2))` in straight-line f32 by
+/// [`cos_sin_turn`] (twin of `half_angle_cos_sin` in
+/// `shaders/shared/moves.wgsl`), for `|a| < 4 pi`.
+#[inline]
+pub fn half_angle_cos_sin(a: f32) -> (f32, f32) {
+    let u = a * INV_4PI;
+    cos_sin_turn(if u < 0.0 { u + 1.0 } else { u })
+}
+
+/// The unit quaternion (scalar first) of zyx Euler angles `(phi, theta,
+/// psi)` (rad), as [`crate::attitude::quat_from_euler`] but in straight-line
+/// f32 (twin of `quat_from_euler_f32` in `shaders/shared/moves.wgsl`), so
+/// the CPU and GPU attitude draws agree bit for bit.
+pub fn quat_from_euler_f32(phi: f32, theta: f32, psi: f32) -> [f32; 4] {
+    let (cf, sf) = half_angle_cos_sin(phi);
+    let (ct, st) = half_angle_cos_sin(theta);
+    let (cp, sp) = half_angle_cos_sin(psi);
+    [
+        cf * ct * cp + sf * st * sp,
+        sf * ct * cp - cf * st * sp,
+        cf * st * cp + sf * ct * sp,
+        cf * ct * sp - sf * st * cp,
+    ]
+}
+
 /// Draw the pinned sub-state into one particle (thread `particle`).
 #[inline]
 pub fn inject_particle(s: &mut State, particle: u32, step: u32, key: &RngKey, pin: &Pinned) {
@@ -74,8 +102,12 @@ pub fn inject_particle(s: &mut State, particle: u32, step: u32, key: &RngKey, pi
                 euler[1] + sigma[1] * n[1],
                 euler[2] + sigma[2] * n[2],
             );
-            let q = quat_from_euler(e[0], e[1], e[2]);
-            s[IQ..IQ + 4].copy_from_slice(&[q[0], q[1], q[2], q[3]]);
+            let q = quat_from_euler_f32(e[0], e[1], e[2]);
+            // keep the population's quaternions sign-consistent (q and -q
+            // are one rotation; the moments average the components)
+            let dot = s[IQ] * q[0] + s[IQ + 1] * q[1] + s[IQ + 2] * q[2] + s[IQ + 3] * q[3];
+            let q = if dot < 0.0 { q.map(|x| -x) } else { q };
+            s[IQ..IQ + 4].copy_from_slice(&q);
         }
     }
 }

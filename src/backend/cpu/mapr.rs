@@ -25,15 +25,27 @@
 use super::inject::{inject_particle, Pinned};
 use super::jitter::{apply_kernel, jitter_normals_block, Kernel};
 use super::propagate::LANES;
+use super::reduce::{exp_nonpositive, sanitize, segmented_max, segmented_sum, LOWEST};
 use super::store::Particles;
 use super::{map_items, RngKey, CHUNK};
 use crate::backend::streams;
-use crate::rng::u32_to_unit_f32;
+use crate::rng::{ln_positive, u32_to_unit_f32};
 use crate::Result;
 
-/// MAPR's replacement proportion `rho = clamp(1 - ess / n, rho_min, rho_max)`.
-pub fn replace_fraction(ess: f32, n: usize, rho_min: f32, rho_max: f32) -> f32 {
-    (1.0 - ess / n.max(1) as f32).clamp(rho_min, rho_max)
+/// MAPR's replacement proportion `rho = clamp(1 - ess inv_n, rho_min,
+/// rho_max)`, `inv_n = 1 / N` in f32 (the shader multiplies by the host's
+/// reciprocal; no division on the device).
+pub fn replace_fraction(ess: f32, inv_n: f32, rho_min: f32, rho_max: f32) -> f32 {
+    (1.0 - ess * inv_n).clamp(rho_min, rho_max)
+}
+
+/// The number of replacements `m = round(rho N)` (halves away from zero, as
+/// `f32::round`; the shader's `round_half_up`), clamped to `1 ..= N - 1`.
+pub fn replacement_count(rho: f32, n: usize) -> usize {
+    let x = rho * n as f32;
+    let r = x.floor();
+    let m = if x - r >= 0.5 { r + 1.0 } else { r };
+    (m.max(0.0) as usize).clamp(1, n.max(2) - 1)
 }
 
 /// Mark in `mask` (length N) the `m` particles with the lowest log-weights,
@@ -66,25 +78,33 @@ pub fn nominate(logw: &[f32], m: usize, mask: &mut [u8]) -> Vec<u32> {
     sel
 }
 
-/// The log-weight of each replacement: `ln(sum_{nominated} exp(logw_i) / m)`
-/// by log-sum-exp (`-inf` when every nominated log-weight is `-inf`).
+/// The log-weight of each replacement, `ln(sum_{nominated} exp(logw_i) / m)`,
+/// in the GPU's order and arithmetic (twin of `mapr.wgsl`'s
+/// `nominated_exp` and `replacement_weight`): `mx`, the tree maximum of the
+/// nominated log-weights (the others masked to the lowest f32), then the
+/// tree sum `s` of `exp_nonpositive(logw_i - mx)` over the nominated, and
+/// `mx + (ln_positive(s) - ln_positive(m))`; `-inf` when no nominated
+/// log-weight is finite.
 pub fn replacement_log_weight(logw: &[f32], nominated: &[u32]) -> f32 {
+    let n = logw.len();
     let m = nominated.len();
     if m == 0 {
         return f32::NEG_INFINITY;
     }
-    let mx = nominated
-        .iter()
-        .map(|&i| logw[i as usize])
-        .fold(f32::NEG_INFINITY, f32::max);
-    if mx == f32::NEG_INFINITY {
+    let mut masked = vec![LOWEST; n];
+    for &i in nominated {
+        masked[i as usize] = logw[i as usize];
+    }
+    let mx = segmented_max(&masked, n, 1)[0];
+    if mx == LOWEST {
         return f32::NEG_INFINITY;
     }
-    let s: f64 = nominated
-        .iter()
-        .map(|&i| f64::from(logw[i as usize] - mx).exp())
-        .sum();
-    mx + (s / m as f64).ln() as f32
+    let mut e = vec![0.0f32; n];
+    for &i in nominated {
+        e[i as usize] = exp_nonpositive(sanitize(logw[i as usize]) - mx);
+    }
+    let s = segmented_sum(&e, n, 1)[0];
+    mx + (ln_positive(s) - ln_positive(m as f32))
 }
 
 /// What one MAPR replacement does.

@@ -34,6 +34,7 @@ pub mod mapr;
 pub mod normalize;
 pub mod propagate;
 pub mod reduce;
+pub mod regularize;
 pub mod resample;
 pub mod scan;
 pub mod store;

@@ -349,20 +349,13 @@ pub fn normalize_segments(
 
 /// First pass of the weighted mean (shader `moments_mean`): for each
 /// component `c`, block sums of `w * x_c` at `(c * segments + seg) * blocks
-/// + blk`, blocks of [`MOMENT_BLOCK`] summed as [`moment_pass`] does. `state[c * stride + seg * seg_len + i]` is component `c` of
-/// particle `i` of segment `seg`.
-pub fn moments_mean(
-    w: &[f32],
-    state: &[f32],
-    seg_len: usize,
-    segments: usize,
-    components: usize,
-    stride: usize,
-) -> Vec<f32> {
+/// + blk`, blocks of [`MOMENT_BLOCK`] summed as [`moment_pass`] does.
+/// `rows[c][seg * seg_len + i]` is component `c` of particle `i` of
+/// segment `seg` (one row per component, each `segments * seg_len` long).
+pub fn moments_mean(w: &[f32], rows: &[&[f32]], seg_len: usize, segments: usize) -> Vec<f32> {
     let blocks = block_count(seg_len, MOMENT_BLOCK);
-    let mut out = vec![0.0; components * segments * blocks];
-    for (c, chunk) in out.chunks_mut(segments * blocks).enumerate() {
-        let x = &state[c * stride..];
+    let mut out = vec![0.0; rows.len() * segments * blocks];
+    for (x, chunk) in rows.iter().zip(out.chunks_mut(segments * blocks)) {
         moment_pass(seg_len, chunk, |s, i| {
             w[s * seg_len + i] * x[s * seg_len + i]
         });
@@ -374,16 +367,15 @@ pub fn moments_mean(
 /// `moments_cov`): for each pair `c <= e` (row-major upper triangle, pair
 /// index `q`), block sums of `(w * (x_c - m_c)) * (x_e - m_e)` at
 /// `(q * segments + seg) * blocks + blk` ([`moment_pass`] blocks);
-/// `means[c * segments + seg]`.
+/// `means[c * segments + seg]`, `rows` as in [`moments_mean`].
 pub fn moments_cov(
     w: &[f32],
-    state: &[f32],
+    rows: &[&[f32]],
     means: &[f32],
     seg_len: usize,
     segments: usize,
-    components: usize,
-    stride: usize,
 ) -> Vec<f32> {
+    let components = rows.len();
     let blocks = block_count(seg_len, MOMENT_BLOCK);
     let pairs = components * (components + 1) / 2;
     let mut out = vec![0.0; pairs * segments * blocks];
@@ -393,7 +385,7 @@ pub fn moments_cov(
             let Some(chunk) = chunks.next() else {
                 return out;
             };
-            let (xc, xe) = (&state[c * stride..], &state[e * stride..]);
+            let (xc, xe) = (rows[c], rows[e]);
             let (mc, me) = (&means[c * segments..], &means[e * segments..]);
             moment_pass(seg_len, chunk, |s, i| {
                 let p = s * seg_len + i;
@@ -414,6 +406,23 @@ pub fn moments_finalize(sums: &[f32], wsum: &[f32]) -> Vec<f32> {
         .collect()
 }
 
+/// The rows of a flat state (`components` rows of `stride` values).
+fn flat_rows(state: &[f32], stride: usize, components: usize) -> Vec<&[f32]> {
+    (0..components)
+        .map(|c| &state[c * stride..(c + 1) * stride])
+        .collect()
+}
+
+/// The means of [`weighted_moments`] alone, over component rows (see
+/// [`moments_mean`]): `[c * segments + seg]`.
+pub fn weighted_means_rows(w: &[f32], wsum: &[f32], rows: &[&[f32]], seg_len: usize) -> Vec<f32> {
+    let segments = wsum.len();
+    let blocks = block_count(seg_len, MOMENT_BLOCK);
+    let first = moments_mean(w, rows, seg_len, segments);
+    let sums = collapse_partials(first, blocks, rows.len() * segments, reduce_sum);
+    moments_finalize(&sums, wsum)
+}
+
 /// The means of [`weighted_moments`] alone: `[c * segments + seg]`.
 pub fn weighted_means(
     w: &[f32],
@@ -422,12 +431,8 @@ pub fn weighted_means(
     seg_len: usize,
     components: usize,
 ) -> Vec<f32> {
-    let segments = wsum.len();
-    let stride = seg_len * segments;
-    let blocks = block_count(seg_len, MOMENT_BLOCK);
-    let first = moments_mean(w, state, seg_len, segments, components, stride);
-    let sums = collapse_partials(first, blocks, components * segments, reduce_sum);
-    moments_finalize(&sums, wsum)
+    let rows = flat_rows(state, seg_len * wsum.len(), components);
+    weighted_means_rows(w, wsum, &rows, seg_len)
 }
 
 /// The weighted mean position offset (m, NED) of one population as the GPU
@@ -442,11 +447,30 @@ pub fn position_mean(w: &[f32], positions: &[f32]) -> Option<[f32; 3]> {
     d.iter().all(|x| x.is_finite()).then_some(d)
 }
 
+/// [`weighted_moments`] over component rows (see [`moments_mean`]).
+pub fn weighted_moments_rows(
+    w: &[f32],
+    wsum: &[f32],
+    rows: &[&[f32]],
+    seg_len: usize,
+) -> (Vec<f32>, Vec<f32>) {
+    let segments = wsum.len();
+    let blocks = block_count(seg_len, MOMENT_BLOCK);
+    let means = weighted_means_rows(w, wsum, rows, seg_len);
+    let first = moments_cov(w, rows, &means, seg_len, segments);
+    let components = rows.len();
+    let pairs = components * (components + 1) / 2;
+    let sums = collapse_partials(first, blocks, pairs * segments, reduce_sum);
+    let cov = moments_finalize(&sums, wsum);
+    (means, cov)
+}
+
 /// Weighted mean and covariance of the state of each segment, in the GPU's
 /// order: means `[c * segments + seg]` (units of the components) and the
 /// upper triangle of the covariance `[q * segments + seg]` (pairs `c <= e`
 /// row-major; units squared). `w` are the shifted weights and `wsum` their
-/// segment sums ([`normalize_segments`]).
+/// segment sums ([`normalize_segments`]); `state` holds `components` rows of
+/// `segments * seg_len` values.
 pub fn weighted_moments(
     w: &[f32],
     wsum: &[f32],
@@ -454,15 +478,8 @@ pub fn weighted_moments(
     seg_len: usize,
     components: usize,
 ) -> (Vec<f32>, Vec<f32>) {
-    let segments = wsum.len();
-    let stride = seg_len * segments;
-    let blocks = block_count(seg_len, MOMENT_BLOCK);
-    let means = weighted_means(w, wsum, state, seg_len, components);
-    let first = moments_cov(w, state, &means, seg_len, segments, components, stride);
-    let pairs = components * (components + 1) / 2;
-    let sums = collapse_partials(first, blocks, pairs * segments, reduce_sum);
-    let cov = moments_finalize(&sums, wsum);
-    (means, cov)
+    let rows = flat_rows(state, seg_len * wsum.len(), components);
+    weighted_moments_rows(w, wsum, &rows, seg_len)
 }
 
 #[cfg(test)]

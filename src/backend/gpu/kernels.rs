@@ -72,13 +72,35 @@ pub enum KernelId {
     Jitter,
     /// `jitter.wgsl::shift_positions`.
     ShiftPositions,
+    /// `resample.wgsl::partial_resample`.
+    PartialResample,
+    /// `regularize.wgsl::kernel_from_moments`.
+    KernelFromMoments,
+    /// `mapr.wgsl::replacement_count`.
+    ReplacementCount,
+    /// `mapr.wgsl::nominate_histogram`.
+    NominateHistogram,
+    /// `mapr.wgsl::nominate_digit`.
+    NominateDigit,
+    /// `mapr.wgsl::nominate_ties`.
+    NominateTies,
+    /// `mapr.wgsl::nominate_mark`.
+    NominateMark,
+    /// `mapr.wgsl::nominate_compact`.
+    NominateCompact,
+    /// `mapr.wgsl::nominated_exp`.
+    NominatedExp,
+    /// `mapr.wgsl::replacement_weight`.
+    ReplacementWeight,
+    /// `mapr.wgsl::mapr_move`.
+    MaprMove,
 }
 
 use Access::{Read as R, ReadWrite as W, Uniform as U};
 
 impl KernelId {
     /// Every kernel, in [`Kernels`] order.
-    pub const ALL: [KernelId; 29] = [
+    pub const ALL: [KernelId; 40] = [
         KernelId::PhiloxWords,
         KernelId::PhiloxNormals,
         KernelId::Propagate,
@@ -108,6 +130,17 @@ impl KernelId {
         KernelId::AfterResample,
         KernelId::Jitter,
         KernelId::ShiftPositions,
+        KernelId::PartialResample,
+        KernelId::KernelFromMoments,
+        KernelId::ReplacementCount,
+        KernelId::NominateHistogram,
+        KernelId::NominateDigit,
+        KernelId::NominateTies,
+        KernelId::NominateMark,
+        KernelId::NominateCompact,
+        KernelId::NominatedExp,
+        KernelId::ReplacementWeight,
+        KernelId::MaprMove,
     ];
 
     /// (shader file, entry point, bindings after the params uniform).
@@ -146,6 +179,37 @@ impl KernelId {
             KernelId::AfterResample => ("normalize", "after_resample", &[(2, W), (3, W), (4, W)]),
             KernelId::Jitter => ("jitter", "jitter", &[(1, R), (2, W), (3, R)]),
             KernelId::ShiftPositions => ("jitter", "shift_positions", &[(2, W), (4, R)]),
+            KernelId::PartialResample => {
+                ("resample", "partial_resample", &[(1, R), (8, R), (2, W)])
+            }
+            KernelId::KernelFromMoments => (
+                "regularize",
+                "kernel_from_moments",
+                &[(1, R), (2, R), (3, R), (4, R), (5, W)],
+            ),
+            KernelId::ReplacementCount => {
+                ("mapr", "replacement_count", &[(3, W), (10, R), (16, W)])
+            }
+            KernelId::NominateHistogram => {
+                ("mapr", "nominate_histogram", &[(1, W), (3, W), (4, W)])
+            }
+            KernelId::NominateDigit => ("mapr", "nominate_digit", &[(3, W), (4, W)]),
+            KernelId::NominateTies => ("mapr", "nominate_ties", &[(1, W), (3, W), (5, W)]),
+            KernelId::NominateMark => (
+                "mapr",
+                "nominate_mark",
+                &[(1, W), (2, R), (3, W), (5, W), (6, R), (7, W), (8, W)],
+            ),
+            KernelId::NominateCompact => ("mapr", "nominate_compact", &[(5, W), (6, R), (9, W)]),
+            KernelId::NominatedExp => ("mapr", "nominated_exp", &[(1, W), (5, W), (8, W), (11, R)]),
+            KernelId::ReplacementWeight => {
+                ("mapr", "replacement_weight", &[(3, W), (11, R), (12, R)])
+            }
+            KernelId::MaprMove => (
+                "mapr",
+                "mapr_move",
+                &[(1, W), (3, W), (9, W), (13, R), (14, W), (15, R), (16, W)],
+            ),
         }
     }
 

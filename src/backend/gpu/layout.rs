@@ -23,6 +23,15 @@ pub const MOMENT_PER_THREAD: u32 = 8;
 /// Particles per moments block, `WG * MOMENT_PER_THREAD` (`MOMENT_BLOCK`).
 pub const MOMENT_BLOCK: u32 = WG * MOMENT_PER_THREAD;
 
+/// MAPR's per-filter state words (`MAPR_WORDS` in layout.wgsl): the
+/// replacement count, the radix select's prefix and remaining rank, the
+/// replacements' log-weight (f32 bits), padding.
+pub const MAPR_WORDS: u32 = 8;
+/// Word of the replacement count `m` (`MAPR_COUNT`).
+pub const MAPR_COUNT: u32 = 0;
+/// Word of the replacements' log-weight (`MAPR_LOG_WEIGHT`).
+pub const MAPR_LOG_WEIGHT: u32 = 3;
+
 /// Geometry of one segmented dispatch (`Dims` in layout.wgsl): `segments`
 /// segments of `seg_len` elements stored one after another, `blocks` blocks
 /// per segment, `groups` workgroups in the dispatch.

@@ -241,6 +241,19 @@ impl WeightChain {
     }
 }
 
+/// Channels one moments workgroup reduces together (`GROUP` in reduce.wgsl).
+pub const MOMENT_GROUP: u32 = 8;
+
+/// The first moments pass's grid: every block of `dims` once per group of
+/// [`MOMENT_GROUP`] of the `channels` (one tree per workgroup).
+fn channel_groups(dims: Dims, channels: u32) -> Result<Dims> {
+    let groups = dims
+        .groups
+        .checked_mul(channels.div_ceil(MOMENT_GROUP).max(1))
+        .ok_or_else(|| crate::Error::param("particles", "too many moment workgroups"))?;
+    Ok(Dims { groups, ..dims })
+}
+
 /// Weighted mean and covariance of a structure-of-arrays state (twin:
 /// `cpu::reduce::weighted_moments`): means at `c * segments + b`, the upper
 /// triangle of the covariance at `q * segments + b`.
@@ -287,7 +300,7 @@ impl Moments {
             ctx,
             k,
             KernelId::MomentsMean,
-            params(dims, components),
+            params(channel_groups(dims, components)?, components),
             &[weights, state, &mean_part],
         )?;
         let mean_sums =
@@ -308,7 +321,7 @@ impl Moments {
             ctx,
             k,
             KernelId::MomentsCov,
-            params(dims, components),
+            params(channel_groups(dims, pairs)?, components),
             &[weights, state, &means, &cov_part],
         )?;
         let cov_sums = Reduction::collapse_sums(ctx, k, &cov_part, dims.blocks, pairs * segments)?;

@@ -47,6 +47,11 @@ pub const KERNELS: &[(&str, &str)] = &[
     ("weight", include_str!("../../../shaders/weight.wgsl")),
     ("normalize", include_str!("../../../shaders/normalize.wgsl")),
     ("jitter", include_str!("../../../shaders/jitter.wgsl")),
+    (
+        "regularize",
+        include_str!("../../../shaders/regularize.wgsl"),
+    ),
+    ("mapr", include_str!("../../../shaders/mapr.wgsl")),
 ];
 
 const IMPORT: &str = "//#import ";

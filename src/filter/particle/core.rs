@@ -23,6 +23,7 @@ use crate::backend::cpu::gather::gather;
 use crate::backend::cpu::jitter::{h_opt, jitter, Kernel};
 use crate::backend::cpu::normalize::normalize;
 use crate::backend::cpu::propagate::{propagate, ImuStep, PropagateParams};
+use crate::backend::cpu::regularize::KernelScales;
 use crate::backend::cpu::resample::{resample, ResampleParams, ResampleScratch};
 use crate::backend::cpu::store::{Particles, ParticlesBits, IBA, IBG, IP, IQ, IV};
 use crate::backend::cpu::weight::{weight, WeightInput};
@@ -343,6 +344,12 @@ impl ParticleCore {
         let n_err = self.p.model().n_err();
         let h = self.pcfg.kernel_scale * h_opt(n_err, self.n());
         Kernel::from_covariance(cov, n_err, h, &self.pcfg.kernel_floor.expand(n_err))
+    }
+
+    /// The f32 constants of this population's kernels (bandwidth, floor,
+    /// shrinkage; [`KernelScales`]).
+    pub fn kernel_scales(&self) -> KernelScales {
+        KernelScales::new(&self.pcfg, self.p.model().n_err(), self.n())
     }
 
     /// Jitter the whole population (or the masked part) with `k`.

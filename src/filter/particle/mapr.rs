@@ -37,15 +37,32 @@
 //! Veloso 2000), AMCL's random injection, partial resampling (Bolic, Djuric
 //! & Hong 2004).
 
+//!
+//! Step values (Philox counter word 1) within the update's block, fixed
+//! whatever the update decides, so the GPU, which decides per filter on the
+//! device, draws with the same counters: the full resampling `base + 1`,
+//! its kernel draw `base + 2`, the partial resampling `base + 3`, the
+//! replacements' draws `base + 4`. Every quantity a decision depends on
+//! (N_eff, `rho`, `m`, the nomination, the replacement log-weight, the
+//! kernel) is computed in f32 in the GPU's order (`shaders/mapr.wgsl`,
+//! `shaders/regularize.wgsl`), so both take the same decisions.
+
 use super::core::ParticleCore;
 use crate::backend::cpu::inject::Pinned;
 use crate::backend::cpu::mapr::{
-    mapr, nominate, replace_fraction, replacement_log_weight, MaprMove,
+    mapr, nominate, replace_fraction, replacement_count, replacement_log_weight, MaprMove,
 };
 use crate::backend::cpu::normalize::normalize;
+use crate::backend::cpu::regularize::population_kernel;
 use crate::backend::cpu::resample::{resample, ResampleParams};
 use crate::filter::resampling::ResamplingScheme;
 use crate::Result;
+
+/// True when MAPR resamples fully first: a degeneracy, or
+/// `N_eff < resample_below N` (in f32, as the device compares).
+pub fn wants_full(e: f32, degenerate: bool, resample_below: f64, n: usize) -> bool {
+    degenerate || e < resample_below as f32 * n as f32
+}
 
 /// MAPR's step after weighting (see the module docs).
 pub fn after_weight(
@@ -57,13 +74,16 @@ pub fn after_weight(
 ) -> Result<()> {
     let n = core.n();
     let prm = core.pcfg.mapr;
+    let base = core.step;
     let mut e = if all_zero { 1.0 } else { ess };
-    if degenerate || f64::from(e) < prm.resample_below * n as f64 {
+    if wants_full(e, degenerate, prm.resample_below, n) {
         super::regularized::regularize(core)?;
         e = n as f32;
     }
-    let rho = replace_fraction(e, n, prm.rho_min as f32, prm.rho_max as f32);
-    let m = ((rho * n as f32).round() as usize).clamp(1, n - 1);
+    core.step = base.wrapping_add(2);
+    let inv_n = 1.0 / n as f32;
+    let rho = replace_fraction(e, inv_n, prm.rho_min as f32, prm.rho_max as f32);
+    let m = replacement_count(rho, n);
     let mut mask = vec![0u8; n];
     let slots = nominate(&core.logw, m, &mut mask);
     let new_lw = replacement_log_weight(&core.logw, &slots);
@@ -73,7 +93,7 @@ pub fn after_weight(
         .zip(&mask)
         .map(|(&w, &k)| if k != 0 { 0.0 } else { w })
         .collect();
-    let kernel = core.kernel(&core.moments_with(&kept_w).cov);
+    let kernel = population_kernel(&core.p, &kept_w, &core.kernel_scales(), 0.0);
     let scheme = match core.pcfg.resampling {
         ResamplingScheme::Metropolis => ResamplingScheme::Systematic,
         s => s,

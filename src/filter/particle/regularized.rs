@@ -17,7 +17,7 @@
 //! population from being a single point.
 
 use super::core::ParticleCore;
-use crate::backend::cpu::jitter::h_opt;
+use crate::backend::cpu::regularize::population_kernel;
 use crate::Result;
 
 /// The regularised filter's step after weighting.
@@ -29,11 +29,13 @@ pub fn after_weight(core: &mut ParticleCore, ess: f32, degenerate: bool) -> Resu
 }
 
 /// Resample the whole population and move it by the kernel (74), shrunk
-/// towards the weighted mean (Liu-West) so the covariance is kept.
+/// towards the weighted mean (Liu-West) so the covariance is kept. The
+/// kernel comes from the moments before resampling, built as the GPU
+/// builds it ([`population_kernel`]); the resampling takes the next step
+/// value and the kernel draw the one after.
 pub fn regularize(core: &mut ParticleCore) -> Result<()> {
-    let m = core.moments_with(&core.w);
-    let h = core.pcfg.kernel_scale * h_opt(core.p.model().n_err(), core.n());
-    let k = core.kernel(&m.cov).with_shrinkage(&m.mean, h);
+    let sc = core.kernel_scales();
+    let k = population_kernel(&core.p, &core.w, &sc, sc.shrink);
     core.resample_all()?;
     core.jitter_all(&k, None);
     Ok(())

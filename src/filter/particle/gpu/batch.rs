@@ -25,14 +25,20 @@
 //!
 //! Supported on the device: the bootstrap filter (SIR or SIS with
 //! resampling when `N_eff < ess_threshold N`, roughening, the kernel-floor
-//! re-spread after a collapse) with systematic, stratified or multinomial
-//! resampling. The other filters and schemes return an error saying so.
+//! re-spread after a collapse) and MAPR (its full regularised resampling
+//! below `resample_below N`, the partial resampling with its nomination,
+//! kernel and measurement draws: [`super::mapr::MaprPlan`]), with
+//! systematic, stratified or multinomial resampling. The other filters and
+//! schemes return an error saying so.
 
-use nalgebra::{Matrix3, SMatrix, Vector3, Vector4};
+use nalgebra::Vector3;
 
+use super::mapr::{MaprBindings, MaprPlan};
+use super::readback::estimate_of;
+pub use super::readback::{DebugState, DeviceCounters};
 use crate::backend::cpu::jitter::Kernel;
 use crate::backend::cpu::propagate::ImuStep;
-use crate::backend::cpu::store::{IBA, IBG, IP, IQ, IV};
+use crate::backend::cpu::store::IP;
 use crate::backend::cpu::weight::WeightInput;
 use crate::backend::gpu::context::{GpuBuffer, GpuContext};
 use crate::backend::gpu::kernels::{KernelId, Kernels, Step};
@@ -57,42 +63,6 @@ use crate::{Error, Result};
 /// IMU steps one propagation dispatch takes; a longer stretch without a
 /// measurement is propagated in several dispatches (same result).
 pub const IMU_CAPACITY: usize = 128;
-
-/// What the device counted for one filter (read back with the estimates).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct DeviceCounters {
-    /// Measurement updates.
-    pub updates: u32,
-    /// Full resamplings.
-    pub resamples: u32,
-    /// Degeneracy events (all weights zero, or N_eff < collapse_ess).
-    pub degenerate: u32,
-    /// Updates where every weight underflowed.
-    pub all_zero: u32,
-}
-
-/// The whole device state of a batch, read back by
-/// [`GpuParticleBatch::debug_read`] (tests and diagnostics only).
-#[doc(hidden)]
-#[derive(Debug, Clone)]
-pub struct DebugState {
-    /// The population, component-major: component `c` of particle `i` of
-    /// filter `b` at `c * N B + b N + i` (positions: offsets from `p_ref[b]`, m).
-    pub state: Vec<f32>,
-    /// Log-weights, filter-major.
-    pub log_weights: Vec<f32>,
-    /// Weights (normalised after an update), filter-major.
-    pub weights: Vec<f32>,
-    /// Ancestors of the last resampling, filter-major.
-    pub ancestors: Vec<u32>,
-    /// Per filter `[N_eff, degenerate, all_zero, r]` of the last update
-    /// (`r == 0`: resampled).
-    pub control: Vec<f32>,
-    /// Position references (m, NED).
-    pub p_ref: Vec<Vector3<f64>>,
-    /// The host's step counter.
-    pub step: u32,
-}
 
 /// One state buffer's bound stages (the population ping-pongs between two).
 #[derive(Debug)]
@@ -128,6 +98,7 @@ pub struct GpuParticleBatch {
     gather: Gather,
     wsum: Reduction,
     sides: [Side; 2],
+    mapr: Option<MaprPlan>,
     control: GpuBuffer,
     counters: GpuBuffer,
     shifts: GpuBuffer,
@@ -165,7 +136,7 @@ impl GpuParticleBatch {
         seed: u64,
         filters: u32,
     ) -> Result<GpuParticleBatch> {
-        if kind != ParticleKind::Bootstrap {
+        if !matches!(kind, ParticleKind::Bootstrap | ParticleKind::Mapr) {
             return Err(refuse(format!("the `{kind}` particle filter")));
         }
         if !matches!(
@@ -236,9 +207,12 @@ impl GpuParticleBatch {
             },
             &[chain.stats(), chain.weights(), &logw],
         )?;
-        let ess_frac = match pcfg.resample {
-            ResamplePolicy::Always => 2.0,
-            ResamplePolicy::Ess => pcfg.ess_threshold as f32,
+        // MAPR resamples fully only below resample_below N (or on a
+        // collapse); the bootstrap filter by its policy.
+        let ess_frac = match (kind, pcfg.resample) {
+            (ParticleKind::Mapr, _) => pcfg.mapr.resample_below as f32,
+            (_, ResamplePolicy::Always) => 2.0,
+            (_, ResamplePolicy::Ess) => pcfg.ess_threshold as f32,
         };
         let decide = Step::new(
             ctx,
@@ -337,10 +311,32 @@ impl GpuParticleBatch {
             })
         };
         let sides = [side(&state[0])?, side(&state[1])?];
+        let mapr = if kind == ParticleKind::Mapr {
+            Some(MaprPlan::new(
+                ctx,
+                k,
+                pcfg,
+                seed,
+                n,
+                filters,
+                nx32,
+                MaprBindings {
+                    state: [&state[0], &state[1]],
+                    logw: &logw,
+                    weights: chain.weights(),
+                    control: &control,
+                    cdf: &cdf,
+                    ancestors: &ancestors,
+                    moments: [&sides[0].moments, &sides[1].moments],
+                },
+            )?)
+        } else {
+            None
+        };
         let pairs = nx32 * (nx32 + 1) / 2;
         let out = ctx.storage(
             "estimates",
-            u64::from(filters) * u64::from(nx32 + pairs + 8),
+            u64::from(filters) * u64::from(nx32 + pairs + 10),
         )?;
         Ok(GpuParticleBatch {
             ctx,
@@ -363,6 +359,7 @@ impl GpuParticleBatch {
             gather,
             wsum,
             sides,
+            mapr,
             control,
             counters,
             shifts,
@@ -471,12 +468,16 @@ impl GpuParticleBatch {
     /// when skipped (the sensor's section is missing, too few satellites).
     pub fn update(&mut self, m: &Measurement<'_>) -> Result<Option<String>> {
         let mut inputs: Vec<WeightInput> = Vec::with_capacity(self.filters as usize);
+        let mut pins = Vec::with_capacity(self.filters as usize);
         for b in 0..self.filters as usize {
             match self
                 .setup
                 .weight_input(m, &self.p_ref[b], self.pcfg.compass_injection)
             {
-                Ok((inp, _pin)) => inputs.push(inp),
+                Ok((inp, pin)) => {
+                    inputs.push(inp);
+                    pins.push(pin);
+                }
                 Err(reason) => return Ok(Some(reason)),
             }
         }
@@ -491,6 +492,13 @@ impl GpuParticleBatch {
         self.chain.record(ctx, k, &mut rec)?;
         self.normalize.record(ctx, k, &mut rec)?;
         self.decide.record(ctx, k, &mut rec)?;
+        if self.mapr.is_some() {
+            self.record_mapr(&mut rec, &pins, base)?;
+            ctx.submit(rec)?;
+            self.current = other;
+            self.step = base.wrapping_add(UPDATE_STEPS);
+            return Ok(None);
+        }
         // Step values as the CPU takes them: resample base + 1, roughening
         // base + 2 (when configured), the floor re-spread next.
         self.resample.set_step(ctx, base.wrapping_add(1))?;
@@ -510,6 +518,37 @@ impl GpuParticleBatch {
         self.current = other;
         self.step = base.wrapping_add(UPDATE_STEPS);
         Ok(None)
+    }
+
+    /// MAPR's update after `decide` (see [`MaprPlan`]): the full
+    /// resampling's kernel from the current side's moments, the full
+    /// resampling (step `base + 1`) and gather, its kernel draw, the partial
+    /// step on the new side, the renormalisation.
+    fn record_mapr(
+        &mut self,
+        rec: &mut crate::backend::gpu::context::Recorder,
+        pins: &[Option<crate::backend::cpu::inject::Pinned>],
+        base: u32,
+    ) -> Result<()> {
+        let (ctx, k) = (self.ctx, self.k);
+        let cur = self.current;
+        let other = 1 - cur;
+        let Some(plan) = self.mapr.as_mut() else {
+            return Ok(());
+        };
+        plan.prepare(ctx, pins, base)?;
+        self.wsum.record(ctx, k, rec)?;
+        self.sides[cur].moments.record(ctx, k, rec)?;
+        plan.record_full_kernel(ctx, k, rec, cur)?;
+        self.resample.set_step(ctx, base.wrapping_add(1))?;
+        self.scan.record(ctx, k, rec)?;
+        self.resample.record(ctx, k, rec)?;
+        self.gather.record(ctx, k, rec, cur == 0)?;
+        self.after.record(ctx, k, rec)?;
+        plan.record_full_jitter(ctx, k, rec, other)?;
+        plan.record_partial(ctx, k, rec, other)?;
+        self.chain.record(ctx, k, rec)?;
+        self.normalize.record(ctx, k, rec)
     }
 
     /// The estimate of every filter (one submission, one round trip): the
@@ -543,10 +582,21 @@ impl GpuParticleBatch {
             (m_w + c_w + 4 * b) * 4,
             16 * b,
         )?;
-        let words: Vec<f32> = ctx.submit_and_read(rec, &self.out, 0, m_w + c_w + 8 * b)?;
+        if let Some(plan) = &self.mapr {
+            ctx.copy(
+                &mut rec,
+                plan.counts(),
+                0,
+                &self.out,
+                (m_w + c_w + 8 * b) * 4,
+                8 * b,
+            )?;
+        }
+        let words: Vec<f32> = ctx.submit_and_read(rec, &self.out, 0, m_w + c_w + 10 * b)?;
         let (means, rest) = words.split_at(m_w as usize);
         let (cov, rest) = rest.split_at(c_w as usize);
-        let (control, counters) = rest.split_at(4 * b as usize);
+        let (control, rest) = rest.split_at(4 * b as usize);
+        let (counters, mapr_counts) = rest.split_at(4 * b as usize);
         let mut out = Vec::with_capacity(b as usize);
         let mut shifts = vec![0.0f32; 3 * b as usize];
         for f in 0..b as usize {
@@ -556,6 +606,8 @@ impl GpuParticleBatch {
                 resamples: c[1].to_bits(),
                 degenerate: c[2].to_bits(),
                 all_zero: c[3].to_bits(),
+                replaced: mapr_counts[2 * f].to_bits(),
+                injected: mapr_counts[2 * f + 1].to_bits(),
             };
             let mean: Vec<f32> = (0..d as usize).map(|c| means[c * b as usize + f]).collect();
             let cv: Vec<f32> = (0..pairs as usize)
@@ -566,7 +618,14 @@ impl GpuParticleBatch {
             } else {
                 f64::from(self.n)
             };
-            out.push(self.estimate_of(f, &mean, &cv, ess));
+            out.push(estimate_of(
+                self.nx,
+                &self.p_ref[f],
+                self.t,
+                &mean,
+                &cv,
+                ess,
+            ));
             let dp = [mean[IP], mean[IP + 1], mean[IP + 2]];
             if dp.iter().all(|x| x.is_finite()) {
                 for c in 0..3 {
@@ -608,75 +667,6 @@ impl GpuParticleBatch {
             p_ref: self.p_ref.clone(),
             step: self.step,
         })
-    }
-
-    /// One filter's [`Estimate`] from its component means and covariance
-    /// (upper triangle, row-major pairs). The attitude error's covariance is
-    /// the linear map `theta = 2 vec(q_mean^-1 (x) q)` of the quaternion
-    /// components' covariance (exact for the CPU's error vector, whose mean
-    /// is zero), quaternions assumed sign-consistent.
-    fn estimate_of(&self, f: usize, mean: &[f32], cov: &[f32], ess: f64) -> Estimate {
-        let d = self.nx as usize;
-        let mut full = vec![0.0f64; d * d];
-        let mut q = 0;
-        for a in 0..d {
-            for e in a..d {
-                full[a * d + e] = f64::from(cov[q]);
-                full[e * d + a] = f64::from(cov[q]);
-                q += 1;
-            }
-        }
-        let qm = crate::attitude::quat_normalize(&Vector4::new(
-            f64::from(mean[IQ]),
-            f64::from(mean[IQ + 1]),
-            f64::from(mean[IQ + 2]),
-            f64::from(mean[IQ + 3]),
-        ));
-        // J: 9 x d, rows [dv, dp, dtheta].
-        let mut j = vec![0.0f64; 9 * d];
-        for r in 0..6 {
-            j[r * d + r] = 1.0;
-        }
-        let (a0, a1, a2, a3) = (qm[0], qm[1], qm[2], qm[3]);
-        let m = [[-a1, a0, a3, -a2], [-a2, -a3, a0, a1], [-a3, a2, -a1, a0]];
-        for (r, row) in m.iter().enumerate() {
-            for (c, v) in row.iter().enumerate() {
-                j[(6 + r) * d + IQ + c] = 2.0 * v;
-            }
-        }
-        let cov9 = SMatrix::<f64, 9, 9>::from_fn(|r, s| {
-            let mut acc = 0.0;
-            for a in 0..d {
-                let ja = j[r * d + a];
-                if ja == 0.0 {
-                    continue;
-                }
-                for e in 0..d {
-                    acc += ja * full[a * d + e] * j[s * d + e];
-                }
-            }
-            acc
-        });
-        let v3 = |o: usize| {
-            Vector3::new(
-                f64::from(mean[o]),
-                f64::from(mean[o + 1]),
-                f64::from(mean[o + 2]),
-            )
-        };
-        let bias = d == 16;
-        Estimate {
-            t: self.t,
-            pos: self.p_ref[f] + v3(IP),
-            q: qm,
-            vel: v3(IV),
-            cov_pos: Matrix3::from_fn(|a, b| cov9[(3 + a, 3 + b)]),
-            cov_vel: Matrix3::from_fn(|a, b| cov9[(a, b)]),
-            cov_nav: Some(cov9),
-            ess: Some(ess),
-            gyro_bias: bias.then(|| v3(IBG)),
-            accel_bias: bias.then(|| v3(IBA)),
-        }
     }
 }
 

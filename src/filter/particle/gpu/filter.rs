@@ -12,6 +12,7 @@ use crate::filter::api::{Estimate, Filter, FilterStats, Measurement, Snapshot, U
 use crate::filter::config::FilterConfig;
 use crate::filter::init::InitialState;
 use crate::filter::particle::config::{ParticleConfig, ParticleKind};
+use crate::filter::particle::core::ParticleStats;
 use crate::log::{ImuRow, MissionMeta};
 use crate::{Error, Result};
 
@@ -157,6 +158,24 @@ impl Filter for GpuParticleFilter {
 
     fn stats(&self) -> &FilterStats {
         &self.stats
+    }
+
+    /// The device's counters as of the last estimate (read back with it).
+    fn particle_stats(&self) -> Option<ParticleStats> {
+        let c = self.with_batch(|b| b.device_counters()[0]).ok()?;
+        let last = match self.last.lock() {
+            Ok(l) => l.clone(),
+            Err(p) => p.into_inner().clone(),
+        };
+        Some(ParticleStats {
+            updates: u64::from(c.updates),
+            resamples: u64::from(c.resamples),
+            injected: u64::from(c.injected),
+            replaced: u64::from(c.replaced),
+            all_zero: u64::from(c.all_zero),
+            min_ess: None,
+            last_ess: last.and_then(|e| e.ess).map(|x| x as f32),
+        })
     }
 
     fn snapshot(&self) -> Result<Snapshot> {

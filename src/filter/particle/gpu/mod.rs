@@ -4,6 +4,8 @@
 
 pub mod batch;
 pub mod filter;
+pub mod mapr;
+pub mod readback;
 
 pub use batch::{DebugState, DeviceCounters, GpuParticleBatch};
 pub use filter::GpuParticleFilter;

@@ -1,0 +1,431 @@
+//! [`MaprPlan`]: the dispatches of MAPR's step after weighting for every
+//! filter of a [`super::GpuParticleBatch`], the twin of
+//! [`crate::filter::particle::mapr::after_weight`] stage for stage
+//! (`shaders/mapr.wgsl`, `shaders/regularize.wgsl`,
+//! `resample.wgsl::partial_resample`). Everything is decided per filter on
+//! the device; the host records the same dispatches at every update and
+//! uploads only the measurement's pinned sub-state (no read-back).
+//!
+//! Order within an update (the batch records the weighting, the chain,
+//! `decide` with `ess_frac = resample_below`, the full resampling and the
+//! gather around these):
+//! 1. before the resampling, [`MaprPlan::record_full_kernel`]: the
+//!    regularisation kernel of each filter from the moments of the current
+//!    population under its weights (used only by the filters that resample
+//!    fully, drawn with step `base + 2` by [`MaprPlan::record_full_jitter`]);
+//! 2. after the gather, [`MaprPlan::record_partial`] on the new population:
+//!    m, the radix-select nomination, the replacement log-weight, the kept
+//!    particles' kernel, the partial resampling (`base + 3`), the moves
+//!    (`base + 4`); the batch then renormalises.
+
+use crate::backend::cpu::inject::Pinned;
+use crate::backend::cpu::regularize::KernelScales;
+use crate::backend::gpu::context::{GpuBuffer, GpuContext, Recorder};
+use crate::backend::gpu::kernels::{KernelId, Kernels, Step};
+use crate::backend::gpu::layout::{Dims, KernelParams, MoveKernel, RngParams, MAPR_WORDS};
+use crate::backend::gpu::reduce::{Moments, ReduceOp, Reduction};
+use crate::backend::gpu::scan::Scan;
+use crate::backend::streams;
+use crate::filter::particle::config::ParticleConfig;
+use crate::filter::resampling::ResamplingScheme;
+use crate::Result;
+
+/// The buffers of the batch a [`MaprPlan`] binds to.
+#[derive(Debug, Clone, Copy)]
+pub struct MaprBindings<'a> {
+    /// The two state buffers (ping-pong).
+    pub state: [&'a GpuBuffer; 2],
+    /// Log-weights.
+    pub logw: &'a GpuBuffer,
+    /// Normalised weights (the weight chain's).
+    pub weights: &'a GpuBuffer,
+    /// `decide`'s control words, four per filter.
+    pub control: &'a GpuBuffer,
+    /// The CDF buffer (reused for the kept weights' CDF).
+    pub cdf: &'a GpuBuffer,
+    /// The ancestor buffer (reused for the partial resampling).
+    pub ancestors: &'a GpuBuffer,
+    /// The moments of each side's population under `weights`.
+    pub moments: [&'a Moments; 2],
+}
+
+/// The per-side steps (they bind one state buffer).
+#[derive(Debug)]
+struct SideSteps {
+    full_kernel: Step,
+    full_jitter: Step,
+    kept_moments: Moments,
+    kept_kernel: Step,
+    moves: Step,
+}
+
+/// MAPR's dispatches for a batch (see the module docs).
+#[derive(Debug)]
+pub struct MaprPlan {
+    sides: [SideSteps; 2],
+    count: Step,
+    hist: Vec<Step>,
+    digit: Vec<Step>,
+    ties: Step,
+    flag_scan: Scan,
+    mark: Step,
+    compact: Step,
+    nom_max: Reduction,
+    exp: Step,
+    nom_sum: Reduction,
+    weight: Step,
+    kept_sum: Reduction,
+    kept_scan: Scan,
+    partial: Step,
+    template: GpuBuffer,
+    counts: GpuBuffer,
+    beta: f32,
+    _buffers: Vec<GpuBuffer>,
+}
+
+fn set_step(ctx: &GpuContext, step: &mut Step, value: u32) -> Result<()> {
+    let mut p = *step.params();
+    p.rng.step = value;
+    step.set_params(ctx, p)
+}
+
+impl MaprPlan {
+    /// Plans MAPR for `filters` filters of `n` particles with `nx` state
+    /// components, parameters `pcfg`, Philox seed `seed` (filter `b` keyed
+    /// `pcfg.filter_index + b`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        ctx: &GpuContext,
+        k: &Kernels,
+        pcfg: &ParticleConfig,
+        seed: u64,
+        n: u32,
+        filters: u32,
+        nx: u32,
+        bind: MaprBindings<'_>,
+    ) -> Result<MaprPlan> {
+        let total = u64::from(n) * u64::from(filters);
+        let elem = Dims::elementwise(n, filters)?;
+        let per = Dims::elementwise(1, filters)?;
+        let rng = RngParams::new(seed, pcfg.filter_index, 0);
+        let n_err = if nx == 16 { 15 } else { 9 };
+        let sc = KernelScales::new(pcfg, n_err, n as usize);
+        let state_words = ctx.storage("mapr state", u64::from(MAPR_WORDS) * u64::from(filters))?;
+        let hist = ctx.storage("mapr histogram", 256 * u64::from(filters))?;
+        let flags = ctx.storage("mapr flags", total)?;
+        let flag_scan_buf = ctx.storage("mapr flag scan", total)?;
+        let kept = ctx.storage("mapr kept weights", total)?;
+        let nominated = ctx.storage("mapr nominated", total)?;
+        let slots = ctx.storage("mapr slots", total)?;
+        let counts = ctx.storage("mapr counts", 2 * u64::from(filters))?;
+        let template = ctx.storage_from(
+            "mapr template",
+            &vec![
+                MoveKernel::from_kernel(&crate::backend::cpu::jitter::Kernel::diagonal(&[]));
+                filters as usize
+            ],
+        )?;
+        let mut floor = [0.0f32; 16];
+        floor[..15].copy_from_slice(&sc.floor_sq);
+        let floor_sq = ctx.storage_from("kernel floor^2", &floor)?;
+        let full_k = ctx.storage("mapr full kernels", 268 * u64::from(filters))?;
+        let kept_k = ctx.storage("mapr kernels", 268 * u64::from(filters))?;
+        let builder = |mode: u32, shrink: f32| KernelParams {
+            components: nx,
+            scalar: sc.h2,
+            ess_frac: shrink,
+            n_iter: mode,
+            ..KernelParams::with_dims(per)
+        };
+        let move_params = |mode: u32| KernelParams {
+            rng,
+            n_iter: mode,
+            components: nx,
+            stride: n * filters,
+            ..KernelParams::with_dims(elem)
+        };
+        let kept_sum = Reduction::new(ctx, k, ReduceOp::Sum, &kept, n, filters)?;
+        let side = |s: usize| -> Result<SideSteps> {
+            let m = bind.moments[s];
+            let kept_moments = Moments::new(
+                ctx,
+                k,
+                &kept,
+                kept_sum.result_or(&kept),
+                bind.state[s],
+                n,
+                filters,
+                nx,
+            )?;
+            let kept_kernel = Step::new(
+                ctx,
+                k,
+                KernelId::KernelFromMoments,
+                builder(1, 0.0),
+                &[
+                    kept_moments.means(),
+                    kept_moments.cov(),
+                    &template,
+                    &floor_sq,
+                    &kept_k,
+                ],
+            )?;
+            Ok(SideSteps {
+                full_kernel: Step::new(
+                    ctx,
+                    k,
+                    KernelId::KernelFromMoments,
+                    builder(0, sc.shrink),
+                    &[m.means(), m.cov(), &template, &floor_sq, &full_k],
+                )?,
+                full_jitter: Step::new(
+                    ctx,
+                    k,
+                    KernelId::Jitter,
+                    move_params(1),
+                    &[&full_k, bind.state[s], bind.control],
+                )?,
+                kept_moments,
+                kept_kernel,
+                moves: Step::new(
+                    ctx,
+                    k,
+                    KernelId::MaprMove,
+                    move_params(0),
+                    &[
+                        bind.logw,
+                        &state_words,
+                        &slots,
+                        bind.ancestors,
+                        bind.state[s],
+                        &kept_k,
+                        &counts,
+                    ],
+                )?,
+            })
+        };
+        let sides = [side(0)?, side(1)?];
+        let count = Step::new(
+            ctx,
+            k,
+            KernelId::ReplacementCount,
+            KernelParams {
+                stride: n,
+                inv_m: 1.0 / n as f32,
+                scalar: pcfg.mapr.rho_min as f32,
+                ess_frac: pcfg.mapr.rho_max as f32,
+                ..KernelParams::with_dims(per)
+            },
+            &[&state_words, bind.control, &counts],
+        )?;
+        let mut hist_steps = Vec::new();
+        let mut digit_steps = Vec::new();
+        for pass in 0..4 {
+            hist_steps.push(Step::new(
+                ctx,
+                k,
+                KernelId::NominateHistogram,
+                KernelParams {
+                    n_iter: pass,
+                    ..KernelParams::with_dims(elem)
+                },
+                &[bind.logw, &state_words, &hist],
+            )?);
+            digit_steps.push(Step::new(
+                ctx,
+                k,
+                KernelId::NominateDigit,
+                KernelParams {
+                    n_iter: pass,
+                    ..KernelParams::with_dims(per)
+                },
+                &[&state_words, &hist],
+            )?);
+        }
+        let ep = KernelParams::with_dims(elem);
+        let ties = Step::new(
+            ctx,
+            k,
+            KernelId::NominateTies,
+            ep,
+            &[bind.logw, &state_words, &flags],
+        )?;
+        let flag_scan = Scan::new(ctx, k, &flags, &flag_scan_buf, n, filters)?;
+        let mark = Step::new(
+            ctx,
+            k,
+            KernelId::NominateMark,
+            ep,
+            &[
+                bind.logw,
+                bind.weights,
+                &state_words,
+                &flags,
+                &flag_scan_buf,
+                &kept,
+                &nominated,
+            ],
+        )?;
+        let compact = Step::new(
+            ctx,
+            k,
+            KernelId::NominateCompact,
+            ep,
+            &[&flags, &flag_scan_buf, &slots],
+        )?;
+        let nom_max = Reduction::new(ctx, k, ReduceOp::Max, &nominated, n, filters)?;
+        let exp = Step::new(
+            ctx,
+            k,
+            KernelId::NominatedExp,
+            ep,
+            &[bind.logw, &flags, &nominated, nom_max.result_or(&nominated)],
+        )?;
+        let nom_sum = Reduction::new(ctx, k, ReduceOp::Sum, &nominated, n, filters)?;
+        let weight = Step::new(
+            ctx,
+            k,
+            KernelId::ReplacementWeight,
+            KernelParams::with_dims(per),
+            &[
+                &state_words,
+                nom_max.result_or(&nominated),
+                nom_sum.result_or(&nominated),
+            ],
+        )?;
+        let kept_scan = Scan::new(ctx, k, &kept, bind.cdf, n, filters)?;
+        let scheme = match pcfg.resampling {
+            ResamplingScheme::Stratified => 1,
+            ResamplingScheme::Multinomial => 2,
+            _ => 0,
+        };
+        let partial = Step::new(
+            ctx,
+            k,
+            KernelId::PartialResample,
+            KernelParams {
+                rng,
+                stream: streams::RESAMPLE,
+                n_iter: scheme,
+                ..KernelParams::with_dims(elem)
+            },
+            &[bind.cdf, &state_words, bind.ancestors],
+        )?;
+        Ok(MaprPlan {
+            sides,
+            count,
+            hist: hist_steps,
+            digit: digit_steps,
+            ties,
+            flag_scan,
+            mark,
+            compact,
+            nom_max,
+            exp,
+            nom_sum,
+            weight,
+            kept_sum,
+            kept_scan,
+            partial,
+            template,
+            counts,
+            beta: pcfg.mapr.beta as f32,
+            _buffers: vec![
+                state_words,
+                hist,
+                flags,
+                flag_scan_buf,
+                kept,
+                nominated,
+                slots,
+                floor_sq,
+                full_k,
+                kept_k,
+            ],
+        })
+    }
+
+    /// `[replaced, injected]` per filter (u32), cumulative.
+    pub fn counts(&self) -> &GpuBuffer {
+        &self.counts
+    }
+
+    /// Uploads each filter's pinned sub-state for this update (`None`: the
+    /// measurement pins nothing) and sets the update's step values
+    /// (`base + 2` for the full resampling's kernel draw, `base + 3` the
+    /// partial resampling, `base + 4` the moves).
+    pub fn prepare(&mut self, ctx: &GpuContext, pins: &[Option<Pinned>], base: u32) -> Result<()> {
+        let t: Vec<MoveKernel> = pins
+            .iter()
+            .map(|p| {
+                let mut mk =
+                    MoveKernel::from_kernel(&crate::backend::cpu::jitter::Kernel::diagonal(&[]))
+                        .with_pin(p.as_ref());
+                mk.beta = self.beta;
+                mk
+            })
+            .collect();
+        ctx.write(&self.template, 0, &t)?;
+        set_step(ctx, &mut self.partial, base.wrapping_add(3))?;
+        for s in &mut self.sides {
+            set_step(ctx, &mut s.full_jitter, base.wrapping_add(2))?;
+            set_step(ctx, &mut s.moves, base.wrapping_add(4))?;
+        }
+        Ok(())
+    }
+
+    /// Records the full resampling's kernel from the moments of side
+    /// `cur` (the batch records those moments first).
+    pub fn record_full_kernel(
+        &self,
+        ctx: &GpuContext,
+        k: &Kernels,
+        rec: &mut Recorder,
+        cur: usize,
+    ) -> Result<()> {
+        self.sides[cur].full_kernel.record(ctx, k, rec)
+    }
+
+    /// Records the kernel draw of the filters that resampled fully, on the
+    /// new side `side`.
+    pub fn record_full_jitter(
+        &self,
+        ctx: &GpuContext,
+        k: &Kernels,
+        rec: &mut Recorder,
+        side: usize,
+    ) -> Result<()> {
+        self.sides[side].full_jitter.record(ctx, k, rec)
+    }
+
+    /// Records the partial step on side `side` (see the module docs).
+    pub fn record_partial(
+        &self,
+        ctx: &GpuContext,
+        k: &Kernels,
+        rec: &mut Recorder,
+        side: usize,
+    ) -> Result<()> {
+        self.count.record(ctx, k, rec)?;
+        for (h, d) in self.hist.iter().zip(&self.digit) {
+            h.record(ctx, k, rec)?;
+            d.record(ctx, k, rec)?;
+        }
+        self.ties.record(ctx, k, rec)?;
+        self.flag_scan.record(ctx, k, rec)?;
+        self.mark.record(ctx, k, rec)?;
+        self.flag_scan.record(ctx, k, rec)?;
+        self.compact.record(ctx, k, rec)?;
+        self.nom_max.record(ctx, k, rec)?;
+        self.exp.record(ctx, k, rec)?;
+        self.nom_sum.record(ctx, k, rec)?;
+        self.weight.record(ctx, k, rec)?;
+        self.kept_sum.record(ctx, k, rec)?;
+        let s = &self.sides[side];
+        s.kept_moments.record(ctx, k, rec)?;
+        s.kept_kernel.record(ctx, k, rec)?;
+        self.kept_scan.record(ctx, k, rec)?;
+        self.partial.record(ctx, k, rec)?;
+        s.moves.record(ctx, k, rec)
+    }
+}
