@@ -109,7 +109,7 @@ pub fn estimate_of(
     };
     let bias = d == 16;
     Estimate {
-        t: t,
+        t,
         pos: p_ref + v3(IP),
         q: qm,
         vel: v3(IV),
