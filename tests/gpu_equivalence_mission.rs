@@ -222,3 +222,23 @@ fn batch_within_a_millimetre(kind: ParticleKind) {
     let (d01, _) = max_pos_diff(&cpu[0], &cpu[1]);
     assert!(d01 > 1e-2, "filter indices 0 and 1 gave the same estimates");
 }
+
+/// An estimate asked before any measurement (the run loop's first row) is
+/// the initial population's mean, finite and equal to the CPU's, for both
+/// filters on the GPU (the weights start uniform on the device).
+#[test]
+fn gpu_estimate_before_any_update_is_the_cpus() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let Some(_) = gpu_or_skip() else { return };
+    let log = mission(false, 1);
+    let fcfg = FilterConfig::default();
+    let init = init_from_truth(&log, &fcfg);
+    for kind in [ParticleKind::Bootstrap, ParticleKind::Mapr] {
+        let cpu = ParticleFilter::new(kind, &pcfg(0), &fcfg, &init, &log.meta, 11).unwrap();
+        let gpu = GpuParticleFilter::new(kind, &pcfg(0), &fcfg, &init, &log.meta, 11).unwrap();
+        let (c, g) = (cpu.estimate(), gpu.estimate());
+        assert!(g.pos.iter().all(|x| x.is_finite()), "{kind}: {:?}", g.pos);
+        assert!((c.pos - g.pos).norm() <= 1e-3, "{kind}: {} vs {}", c.pos, g.pos);
+        assert!((c.vel - g.vel).norm() <= 1e-5, "{kind}: {} vs {}", c.vel, g.vel);
+    }
+}

@@ -180,7 +180,9 @@ impl WeightChain {
     ) -> Result<Self> {
         let max = Reduction::new(ctx, k, ReduceOp::Max, logw, n, segments)?;
         let dims = Dims::elementwise(n, segments)?;
-        let weights = ctx.storage("weights", dims.len() as u64)?;
+        // uniform until the first update normalises them (an estimate may
+        // come before any measurement)
+        let weights = ctx.storage_from("weights", &vec![1.0 / n.max(1) as f32; dims.len()])?;
         let maxima = max.result_or(logw);
         let exp = Step::new(
             ctx,
