@@ -24,7 +24,8 @@
 // (4, 256 per filter), flags (5), flag_scan (6), kept (7), nominated (8),
 // slots (9), control (10, normalize.wgsl::decide's), nom_max (11), nom_sum
 // (12), ancestors (13), state (14), kernels (15), counts (16, [replaced,
-// injected] per filter).
+// injected] per filter), copies (17, the ancestors' states, slot-major like
+// the state).
 //#import layout
 //#import rng
 //#import streams
@@ -49,6 +50,7 @@
 @group(0) @binding(14) var<storage, read_write> state: array<f32>;
 @group(0) @binding(15) var<storage, read> kernels: array<MoveKernel>;
 @group(0) @binding(16) var<storage, read_write> counts: array<atomic<u32>>;
+@group(0) @binding(17) var<storage, read_write> copies: array<f32>;
 
 const BINS: u32 = 256u;
 
@@ -245,11 +247,33 @@ fn replacement_weight(@builtin(workgroup_id) wid: vec3<u32>,
     mapr_state[MAPR_WORDS * b + MAPR_LOG_WEIGHT] = bitcast<u32>(lw);
 }
 
-// mapr: slot j < m of filter seg becomes a copy of kept particle
-// ancestors[j], then takes the measurement draw (its split uniform below
+// The ancestors' states for the m slots of each filter, copied before any
+// slot is written (cpu::mapr::mapr gathers them first too): the scan of the
+// kept weights can give a nominated particle (weight zero) a rounding-sized
+// share of the CDF, so an ancestor may itself be a slot.
+@compute @workgroup_size(WG)
+fn mapr_gather(@builtin(workgroup_id) wid: vec3<u32>,
+               @builtin(num_workgroups) nwg: vec3<u32>,
+               @builtin(local_invocation_index) lid: u32) {
+    let g = element(wid, nwg, lid);
+    let n = params.dims.seg_len;
+    if g >= n * params.dims.segments {
+        return;
+    }
+    let seg = g / n;
+    if g % n >= word(seg, MAPR_COUNT) {
+        return;
+    }
+    let src = seg * n + min(ancestors[g], n - 1u);
+    for (var c = 0u; c < params.components; c++) {
+        copies[c * params.stride + g] = state[c * params.stride + src];
+    }
+}
+
+// mapr: slot j < m of filter seg becomes the copy of ancestors[j] (from
+// mapr_gather), then takes the measurement draw (its split uniform below
 // beta and a pinned sub-state) or the kernel draw; its log-weight becomes
-// the replacements'. Ancestors are kept particles and slots nominated, so
-// the copy reads nothing this dispatch writes.
+// the replacements'.
 @compute @workgroup_size(WG)
 fn mapr_move(@builtin(workgroup_id) wid: vec3<u32>,
              @builtin(num_workgroups) nwg: vec3<u32>,
@@ -265,10 +289,9 @@ fn mapr_move(@builtin(workgroup_id) wid: vec3<u32>,
         return;
     }
     let slot = slots[seg * n + j];
-    let src = seg * n + min(ancestors[seg * n + j], n - 1u);
     var s: array<f32, 16>;
     for (var c = 0u; c < params.components; c++) {
-        s[c] = state[c * params.stride + src];
+        s[c] = copies[c * params.stride + g];
     }
     let key = philox_key(params.rng.seed_lo, params.rng.seed_hi, params.rng.filter_base + seg);
     let k = kernels[seg];

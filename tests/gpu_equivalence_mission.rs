@@ -1,5 +1,5 @@
-//! The GPU bootstrap and MAPR filters against the CPU ones over the first [`T_END`] s
-//! of the quick mission (case 1, N = 512, `--init truth`), driven by the
+//! The GPU bootstrap and MAPR filters against the CPU ones over the whole
+//! quick mission (single filters) and its first [`T_END`] s (batches) (case 1, N = 512, `--init truth`), driven by the
 //! same Navigator with the estimates read at 10 Hz: every estimate within
 //! 1e-3 m of the CPU's (SPEC), for one filter and for both members of a
 //! batch of two; the submissions and round trips of the replay (no round
@@ -30,6 +30,8 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 /// Mission time replayed (s): the first 120 s of the quick mission (the
 /// whole mission takes minutes on a software adapter).
 const T_END: f64 = 120.0;
+/// The whole quick mission (s; it ends at about 378 s).
+const WHOLE: f64 = 1.0e9;
 
 fn pcfg(filter_index: u32) -> ParticleConfig {
     ParticleConfig {
@@ -42,11 +44,16 @@ fn pcfg(filter_index: u32) -> ParticleConfig {
 /// The same body for every backend: push the log, read the estimate after
 /// every 10th IMU sample (10 Hz).
 fn run(f: Box<dyn Filter>, log: &MissionLog) -> Vec<Estimate> {
+    run_until(f, log, T_END)
+}
+
+/// [`run`] up to mission time `t_end` (s).
+fn run_until(f: Box<dyn Filter>, log: &MissionLog, t_end: f64) -> Vec<Estimate> {
     let t0 = f.time();
     let mut nav = Navigator::new(f, NavigatorConfig::default()).expect("navigator");
     let mut out = Vec::new();
     let mut imu = 0;
-    for s in samples(log, t0).into_iter().take_while(|s| s.t() <= T_END) {
+    for s in samples(log, t0).into_iter().take_while(|s| s.t() <= t_end) {
         let is_imu = matches!(s, SensorSample::Imu(_));
         nav.push(s).expect("push");
         if is_imu {
@@ -117,7 +124,8 @@ fn max_pos_diff(a: &[Estimate], b: &[Estimate]) -> (f64, f64) {
     worst
 }
 
-/// SPEC's CPU-GPU equivalence target for one filter: every estimate within
+/// SPEC's CPU-GPU equivalence target for one filter over the whole quick
+/// mission: every estimate within
 /// 1e-3 m of the CPU filter's (measured on lavapipe: 4.8e-7 m at worst,
 /// the two populations equal bit for bit but for the estimate's own
 /// rounding); and the submissions and round trips of the replay: one round
@@ -143,23 +151,22 @@ fn single_within_a_millimetre(kind: ParticleKind) {
     let init = init_from_truth(&log, &fcfg);
     let seed = 11;
     let t = std::time::Instant::now();
-    let cpu = run(
+    let cpu = run_until(
         Box::new(ParticleFilter::new(kind, &pcfg(0), &fcfg, &init, &log.meta, seed).unwrap()),
         &log,
+        WHOLE,
     );
     let cpu_s = t.elapsed().as_secs_f64();
     let before = ctx.counts();
     let t = std::time::Instant::now();
-    let gpu = run(
+    let gpu = run_until(
         Box::new(GpuParticleFilter::new(kind, &pcfg(0), &fcfg, &init, &log.meta, seed).unwrap()),
         &log,
+        WHOLE,
     );
     let gpu_s = t.elapsed().as_secs_f64();
     let after = ctx.counts();
-    let imu_steps = log
-        .imu
-        .as_ref()
-        .map_or(0, |v| v.iter().filter(|r| r.t <= T_END).count());
+    let imu_steps = log.imu.as_ref().map_or(0, |v| v.len());
     let subs = after.submissions - before.submissions;
     let trips = after.round_trips - before.round_trips;
     let (d, at) = max_pos_diff(&cpu, &gpu);
@@ -238,7 +245,17 @@ fn gpu_estimate_before_any_update_is_the_cpus() {
         let gpu = GpuParticleFilter::new(kind, &pcfg(0), &fcfg, &init, &log.meta, 11).unwrap();
         let (c, g) = (cpu.estimate(), gpu.estimate());
         assert!(g.pos.iter().all(|x| x.is_finite()), "{kind}: {:?}", g.pos);
-        assert!((c.pos - g.pos).norm() <= 1e-3, "{kind}: {} vs {}", c.pos, g.pos);
-        assert!((c.vel - g.vel).norm() <= 1e-5, "{kind}: {} vs {}", c.vel, g.vel);
+        assert!(
+            (c.pos - g.pos).norm() <= 1e-3,
+            "{kind}: {} vs {}",
+            c.pos,
+            g.pos
+        );
+        assert!(
+            (c.vel - g.vel).norm() <= 1e-5,
+            "{kind}: {} vs {}",
+            c.vel,
+            g.vel
+        );
     }
 }

@@ -92,6 +92,8 @@ pub enum KernelId {
     NominatedExp,
     /// `mapr.wgsl::replacement_weight`.
     ReplacementWeight,
+    /// `mapr.wgsl::mapr_gather`.
+    MaprGather,
     /// `mapr.wgsl::mapr_move`.
     MaprMove,
 }
@@ -100,7 +102,7 @@ use Access::{Read as R, ReadWrite as W, Uniform as U};
 
 impl KernelId {
     /// Every kernel, in [`Kernels`] order.
-    pub const ALL: [KernelId; 40] = [
+    pub const ALL: [KernelId; 41] = [
         KernelId::PhiloxWords,
         KernelId::PhiloxNormals,
         KernelId::Propagate,
@@ -140,6 +142,7 @@ impl KernelId {
         KernelId::NominateCompact,
         KernelId::NominatedExp,
         KernelId::ReplacementWeight,
+        KernelId::MaprGather,
         KernelId::MaprMove,
     ];
 
@@ -205,10 +208,11 @@ impl KernelId {
             KernelId::ReplacementWeight => {
                 ("mapr", "replacement_weight", &[(3, W), (11, R), (12, R)])
             }
+            KernelId::MaprGather => ("mapr", "mapr_gather", &[(3, W), (13, R), (14, W), (17, W)]),
             KernelId::MaprMove => (
                 "mapr",
                 "mapr_move",
-                &[(1, W), (3, W), (9, W), (13, R), (14, W), (15, R), (16, W)],
+                &[(1, W), (3, W), (9, W), (14, W), (15, R), (16, W), (17, W)],
             ),
         }
     }

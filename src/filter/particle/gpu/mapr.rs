@@ -56,6 +56,7 @@ struct SideSteps {
     full_jitter: Step,
     kept_moments: Moments,
     kept_kernel: Step,
+    gather: Step,
     moves: Step,
 }
 
@@ -118,6 +119,7 @@ impl MaprPlan {
         let nominated = ctx.storage("mapr nominated", total)?;
         let slots = ctx.storage("mapr slots", total)?;
         let counts = ctx.storage("mapr counts", 2 * u64::from(filters))?;
+        let copies = ctx.storage("mapr copies", total * u64::from(nx))?;
         let template = ctx.storage_from(
             "mapr template",
             &vec![
@@ -187,6 +189,13 @@ impl MaprPlan {
                 )?,
                 kept_moments,
                 kept_kernel,
+                gather: Step::new(
+                    ctx,
+                    k,
+                    KernelId::MaprGather,
+                    move_params(0),
+                    &[&state_words, bind.ancestors, bind.state[s], &copies],
+                )?,
                 moves: Step::new(
                     ctx,
                     k,
@@ -196,10 +205,10 @@ impl MaprPlan {
                         bind.logw,
                         &state_words,
                         &slots,
-                        bind.ancestors,
                         bind.state[s],
                         &kept_k,
                         &counts,
+                        &copies,
                     ],
                 )?,
             })
@@ -341,6 +350,7 @@ impl MaprPlan {
                 floor_sq,
                 full_k,
                 kept_k,
+                copies,
             ],
         })
     }
@@ -426,6 +436,7 @@ impl MaprPlan {
         s.kept_kernel.record(ctx, k, rec)?;
         self.kept_scan.record(ctx, k, rec)?;
         self.partial.record(ctx, k, rec)?;
+        s.gather.record(ctx, k, rec)?;
         s.moves.record(ctx, k, rec)
     }
 }
