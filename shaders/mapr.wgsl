@@ -24,8 +24,8 @@
 // (4, 256 per filter), flags (5), flag_scan (6), kept (7), nominated (8),
 // slots (9), control (10, normalize.wgsl::decide's), nom_max (11), nom_sum
 // (12), ancestors (13), state (14), kernels (15), counts (16, [replaced,
-// injected] per filter), copies (17, the ancestors' states, slot-major like
-// the state).
+// injected] per filter), copies (17, the ancestors' states, slot j at j
+// like the state).
 //#import layout
 //#import rng
 //#import streams
@@ -247,31 +247,11 @@ fn replacement_weight(@builtin(workgroup_id) wid: vec3<u32>,
     mapr_state[MAPR_WORDS * b + MAPR_LOG_WEIGHT] = bitcast<u32>(lw);
 }
 
-// The ancestors' states for the m slots of each filter, copied before any
-// slot is written (cpu::mapr::mapr gathers them first too): the scan of the
-// kept weights can give a nominated particle (weight zero) a rounding-sized
-// share of the CDF, so an ancestor may itself be a slot.
-@compute @workgroup_size(WG)
-fn mapr_gather(@builtin(workgroup_id) wid: vec3<u32>,
-               @builtin(num_workgroups) nwg: vec3<u32>,
-               @builtin(local_invocation_index) lid: u32) {
-    let g = element(wid, nwg, lid);
-    let n = params.dims.seg_len;
-    if g >= n * params.dims.segments {
-        return;
-    }
-    let seg = g / n;
-    if g % n >= word(seg, MAPR_COUNT) {
-        return;
-    }
-    let src = seg * n + min(ancestors[g], n - 1u);
-    for (var c = 0u; c < params.components; c++) {
-        copies[c * params.stride + g] = state[c * params.stride + src];
-    }
-}
-
-// mapr: slot j < m of filter seg becomes the copy of ancestors[j] (from
-// mapr_gather), then takes the measurement draw (its split uniform below
+// mapr: slot j < m of filter seg becomes the copy of ancestors[j] (binding
+// 17, filled by resample.wgsl::gather before any slot is written, as
+// cpu::mapr::mapr gathers first: the scan of the kept weights can give a
+// nominated particle, weight zero, a rounding-sized CDF step, so an ancestor
+// may itself be a slot), then takes the measurement draw (its split uniform below
 // beta and a pinned sub-state) or the kernel draw; its log-weight becomes
 // the replacements'.
 @compute @workgroup_size(WG)

@@ -92,8 +92,6 @@ pub enum KernelId {
     NominatedExp,
     /// `mapr.wgsl::replacement_weight`.
     ReplacementWeight,
-    /// `mapr.wgsl::mapr_gather`.
-    MaprGather,
     /// `mapr.wgsl::mapr_move`.
     MaprMove,
 }
@@ -102,7 +100,7 @@ use Access::{Read as R, ReadWrite as W, Uniform as U};
 
 impl KernelId {
     /// Every kernel, in [`Kernels`] order.
-    pub const ALL: [KernelId; 41] = [
+    pub const ALL: [KernelId; 40] = [
         KernelId::PhiloxWords,
         KernelId::PhiloxNormals,
         KernelId::Propagate,
@@ -142,7 +140,6 @@ impl KernelId {
         KernelId::NominateCompact,
         KernelId::NominatedExp,
         KernelId::ReplacementWeight,
-        KernelId::MaprGather,
         KernelId::MaprMove,
     ];
 
@@ -208,7 +205,6 @@ impl KernelId {
             KernelId::ReplacementWeight => {
                 ("mapr", "replacement_weight", &[(3, W), (11, R), (12, R)])
             }
-            KernelId::MaprGather => ("mapr", "mapr_gather", &[(3, W), (13, R), (14, W), (17, W)]),
             KernelId::MaprMove => (
                 "mapr",
                 "mapr_move",

@@ -189,12 +189,14 @@ impl MaprPlan {
                 )?,
                 kept_moments,
                 kept_kernel,
+                // the ancestors' copies first (all N slots: those past m
+                // copy stale ancestors, unused)
                 gather: Step::new(
                     ctx,
                     k,
-                    KernelId::MaprGather,
+                    KernelId::Gather,
                     move_params(0),
-                    &[&state_words, bind.ancestors, bind.state[s], &copies],
+                    &[bind.ancestors, bind.state[s], &copies],
                 )?,
                 moves: Step::new(
                     ctx,
