@@ -1,4 +1,4 @@
-//! Stage `inject` (twin of `shaders/inject.wgsl`): likelihood draws, the
+//! Stage `inject` (twin of `inject_particle` in `shaders/shared/moves.wgsl`): likelihood draws, the
 //! MCL-style injection of (75) (Thrun, Fox, Burgard & Dellaert 2001, Mixture
 //! MCL; Lenser & Veloso 2000, sensor resetting): selected particles get the
 //! sub-state that a measurement pins drawn from the measurement's own
@@ -145,4 +145,50 @@ pub fn select(
         }
     });
     out.iter().filter(|&&o| o != 0).count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_straight_line_euler_quaternion_matches_libm() {
+        // within a few f32 ulps of the f64 reference over the angles a
+        // compass draw meets (roll, pitch small; heading all the way round)
+        let mut worst = 0.0f64;
+        for i in 0..2000 {
+            let t = i as f64 / 2000.0;
+            let (r, p, y) = (0.3 * (t * 7.0).sin(), 0.2 * (t * 5.0).cos(), -3.3 + 6.6 * t);
+            let q = quat_from_euler_f32(r as f32, p as f32, y as f32);
+            let want = crate::attitude::quat_from_euler(
+                f64::from(r as f32),
+                f64::from(p as f32),
+                f64::from(y as f32),
+            );
+            for k in 0..4 {
+                worst = worst.max((f64::from(q[k]) - want[k]).abs());
+            }
+        }
+        assert!(worst < 1e-6, "{worst}");
+    }
+
+    #[test]
+    fn an_attitude_draw_keeps_the_particle_quaternion_sign() {
+        // a particle holding -q (the same rotation) keeps the sign it had
+        let key = RngKey { seed: 3, filter: 0 };
+        let pin = Pinned::Attitude {
+            euler: [0.01, -0.02, 3.1],
+            sigma: [0.001; 3],
+        };
+        for sign in [1.0f32, -1.0] {
+            let mut s = [0.0f32; 16];
+            let q = quat_from_euler_f32(0.0, 0.0, 3.1);
+            for k in 0..4 {
+                s[IQ + k] = sign * q[k];
+            }
+            inject_particle(&mut s, 5, 9, &key, &pin);
+            let dot: f32 = (0..4).map(|k| s[IQ + k] * sign * q[k]).sum();
+            assert!(dot > 0.99, "sign {sign}: dot {dot}");
+        }
+    }
 }

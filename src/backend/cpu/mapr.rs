@@ -171,3 +171,36 @@ pub fn mapr(
     }
     Ok(counts.iter().sum())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_count_rounds_halves_up_and_stays_inside_the_population() {
+        // 0.5 * 5 = 2.5 rounds to 3 (f32::round), 0.25 * 10 = 2.5 too
+        assert_eq!(replacement_count(0.5, 5), 3);
+        assert_eq!(replacement_count(0.25, 10), 3);
+        assert_eq!(replacement_count(0.3, 10), 3);
+        assert_eq!(replacement_count(0.05, 1000), 50);
+        // never 0 and never all of them
+        assert_eq!(replacement_count(0.0, 1000), 1);
+        assert_eq!(replacement_count(1.0, 1000), 999);
+        for n in [2usize, 3, 7, 100, 1001] {
+            for k in 0..=100 {
+                let rho = k as f32 / 100.0;
+                let m = replacement_count(rho, n);
+                let want = ((rho * n as f32).round() as usize).clamp(1, n - 1);
+                assert_eq!(m, want, "rho {rho} n {n}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_fraction_follows_n_eff_inside_its_bounds() {
+        let inv = 1.0 / 1000.0f32;
+        assert_eq!(replace_fraction(1000.0, inv, 0.05, 0.5), 0.05);
+        assert_eq!(replace_fraction(1.0, inv, 0.05, 0.5), 0.5);
+        assert!((replace_fraction(800.0, inv, 0.05, 0.5) - 0.2).abs() < 1e-6);
+    }
+}
