@@ -122,10 +122,7 @@ impl MaprPlan {
         let copies = ctx.storage("mapr copies", total * u64::from(nx))?;
         let template = ctx.storage_from(
             "mapr template",
-            &vec![
-                MoveKernel::from_kernel(&crate::backend::cpu::jitter::Kernel::diagonal(&[]));
-                filters as usize
-            ],
+            &vec![<MoveKernel as bytemuck::Zeroable>::zeroed(); filters as usize],
         )?;
         let mut floor = [0.0f32; 16];
         floor[..15].copy_from_slice(&sc.floor_sq);
@@ -370,9 +367,7 @@ impl MaprPlan {
         let t: Vec<MoveKernel> = pins
             .iter()
             .map(|p| {
-                let mut mk =
-                    MoveKernel::from_kernel(&crate::backend::cpu::jitter::Kernel::diagonal(&[]))
-                        .with_pin(p.as_ref());
+                let mut mk = <MoveKernel as bytemuck::Zeroable>::zeroed().with_pin(p.as_ref());
                 mk.beta = self.beta;
                 mk
             })
