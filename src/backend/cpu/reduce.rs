@@ -174,17 +174,24 @@ fn moment_pass(seg_len: usize, out: &mut [f32], load: impl Fn(usize, usize) -> f
     let blocks = block_count(seg_len, MOMENT_BLOCK);
     let run = |(g, o): (usize, &mut f32)| {
         let (seg, blk) = (g / blocks, g % blocks);
+        // row r of the block at a time (contiguous, so it vectorises);
+        // thread l's sum still takes its values in the order r = 0, 1, ..
         let mut t = [0.0f32; REDUCE_BLOCK];
-        for (l, v) in t.iter_mut().enumerate() {
-            let mut acc = 0.0f32;
-            for r in 0..MOMENT_PER_THREAD {
-                let i = blk * MOMENT_BLOCK + r * REDUCE_BLOCK + l;
-                if i < seg_len {
-                    let x = load(seg, i);
-                    acc = if r == 0 { x } else { acc + x };
+        for r in 0..MOMENT_PER_THREAD {
+            let base = blk * MOMENT_BLOCK + r * REDUCE_BLOCK;
+            if base >= seg_len {
+                break;
+            }
+            let valid = (seg_len - base).min(REDUCE_BLOCK);
+            if r == 0 {
+                for (l, v) in t.iter_mut().enumerate().take(valid) {
+                    *v = load(seg, base + l);
+                }
+            } else {
+                for (l, v) in t.iter_mut().enumerate().take(valid) {
+                    *v += load(seg, base + l);
                 }
             }
-            *v = acc;
         }
         tree_sum(&mut t);
         *o = t[0];
