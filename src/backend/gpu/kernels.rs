@@ -310,6 +310,14 @@ impl Step {
         ctx.write(&self.uniform, 0, std::slice::from_ref(&params))
     }
 
+    /// Sets the filter step (Philox counter word 1) the next submission
+    /// draws with (an upload of the parameters).
+    pub fn set_step(&mut self, ctx: &GpuContext, step: u32) -> Result<()> {
+        let mut p = self.params;
+        p.rng.step = step;
+        self.set_params(ctx, p)
+    }
+
     /// Records the dispatch.
     pub fn record(&self, ctx: &GpuContext, k: &Kernels, rec: &mut Recorder) -> Result<()> {
         ctx.dispatch(rec, k.get(self.id), &self.bindings, self.params.dims.groups)

@@ -165,6 +165,19 @@ impl KernelParams {
             ..KernelParams::default()
         }
     }
+
+    /// The parameters of a per-particle move over `dims` (B filters x N
+    /// particles, `components` state rows `stride = B N` apart): Philox
+    /// `rng`, mode `mode` (`n_iter`; jitter.wgsl's filter selection).
+    pub fn particle_move(dims: Dims, rng: RngParams, mode: u32, components: u32) -> KernelParams {
+        KernelParams {
+            rng,
+            n_iter: mode,
+            components,
+            stride: dims.seg_len * dims.segments,
+            ..KernelParams::with_dims(dims)
+        }
+    }
 }
 
 /// Per-filter weight summary (`WeightStats`): `max` of the log-weights

@@ -123,9 +123,7 @@ impl Resample {
 
     /// Sets the filter step whose counters the next submission draws with.
     pub fn set_step(&mut self, ctx: &GpuContext, step: u32) -> Result<()> {
-        let mut p = *self.step.params();
-        p.rng.step = step;
-        self.step.set_params(ctx, p)
+        self.step.set_step(ctx, step)
     }
 
     /// Records the dispatch.

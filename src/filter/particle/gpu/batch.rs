@@ -274,13 +274,7 @@ impl GpuParticleBatch {
         let floor_k = ctx.storage_from("floor kernel", &per(&floor))?;
         let shifts = ctx.storage("shifts", 3 * u64::from(filters))?;
         let rng = RngParams::new(seed, pcfg.filter_index, 0);
-        let jit = |mode: u32| KernelParams {
-            rng,
-            n_iter: mode,
-            components: nx32,
-            stride: n * filters,
-            ..KernelParams::with_dims(elem)
-        };
+        let jit = |mode: u32| KernelParams::particle_move(elem, rng, mode, nx32);
         let side = |s: &GpuBuffer| -> Result<Side> {
             Ok(Side {
                 propagate: Propagate::new(
@@ -508,11 +502,11 @@ impl GpuParticleBatch {
         self.after.record(ctx, k, &mut rec)?;
         let mut next = base.wrapping_add(2);
         if self.roughening {
-            set_step(ctx, &mut self.sides[other].roughen, next)?;
+            self.sides[other].roughen.set_step(ctx, next)?;
             self.sides[other].roughen.record(ctx, k, &mut rec)?;
             next = next.wrapping_add(1);
         }
-        set_step(ctx, &mut self.sides[other].respread, next)?;
+        self.sides[other].respread.set_step(ctx, next)?;
         self.sides[other].respread.record(ctx, k, &mut rec)?;
         ctx.submit(rec)?;
         self.current = other;
@@ -668,10 +662,4 @@ impl GpuParticleBatch {
             step: self.step,
         })
     }
-}
-
-fn set_step(ctx: &GpuContext, step: &mut Step, value: u32) -> Result<()> {
-    let mut p = *step.params();
-    p.rng.step = value;
-    step.set_params(ctx, p)
 }

@@ -84,12 +84,6 @@ pub struct MaprPlan {
     _buffers: Vec<GpuBuffer>,
 }
 
-fn set_step(ctx: &GpuContext, step: &mut Step, value: u32) -> Result<()> {
-    let mut p = *step.params();
-    p.rng.step = value;
-    step.set_params(ctx, p)
-}
-
 impl MaprPlan {
     /// Plans MAPR for `filters` filters of `n` particles with `nx` state
     /// components, parameters `pcfg`, Philox seed `seed` (filter `b` keyed
@@ -136,13 +130,7 @@ impl MaprPlan {
             n_iter: mode,
             ..KernelParams::with_dims(per)
         };
-        let move_params = |mode: u32| KernelParams {
-            rng,
-            n_iter: mode,
-            components: nx,
-            stride: n * filters,
-            ..KernelParams::with_dims(elem)
-        };
+        let move_params = |mode: u32| KernelParams::particle_move(elem, rng, mode, nx);
         let kept_sum = Reduction::new(ctx, k, ReduceOp::Sum, &kept, n, filters)?;
         let side = |s: usize| -> Result<SideSteps> {
             let m = bind.moments[s];
@@ -373,10 +361,10 @@ impl MaprPlan {
             })
             .collect();
         ctx.write(&self.template, 0, &t)?;
-        set_step(ctx, &mut self.partial, base.wrapping_add(3))?;
+        self.partial.set_step(ctx, base.wrapping_add(3))?;
         for s in &mut self.sides {
-            set_step(ctx, &mut s.full_jitter, base.wrapping_add(2))?;
-            set_step(ctx, &mut s.moves, base.wrapping_add(4))?;
+            s.full_jitter.set_step(ctx, base.wrapping_add(2))?;
+            s.moves.set_step(ctx, base.wrapping_add(4))?;
         }
         Ok(())
     }
