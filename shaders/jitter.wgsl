@@ -50,7 +50,7 @@ fn jitter(@builtin(workgroup_id) wid: vec3<u32>,
     for (var c = 0u; c < params.components; c++) {
         s[c] = state[c * params.stride + g];
     }
-    let key = philox_key(params.rng.seed_lo, params.rng.seed_hi, params.rng.filter_base + seg);
+    let key = segment_key(params, seg);
     jitter_particle(&s, g % n, params.rng.step, key, kernels[seg]);
     for (var c = 0u; c < params.components; c++) {
         state[c * params.stride + g] = s[c];

@@ -273,7 +273,7 @@ fn mapr_move(@builtin(workgroup_id) wid: vec3<u32>,
     for (var c = 0u; c < params.components; c++) {
         s[c] = copies[c * params.stride + g];
     }
-    let key = philox_key(params.rng.seed_lo, params.rng.seed_hi, params.rng.filter_base + seg);
+    let key = segment_key(params, seg);
     let k = kernels[seg];
     let step = params.rng.step;
     let split = u32_to_unit_f32(philox4x32_10(philox_counter(slot, step, STREAM_SPLIT), key).x);

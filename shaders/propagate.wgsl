@@ -97,7 +97,7 @@ fn propagate(@builtin(workgroup_id) wid: vec3<u32>,
     }
     let particle = g % n;
     let first_step = (g / n) * prop.step_stride;
-    let key = philox_key(params.rng.seed_lo, params.rng.seed_hi, params.rng.filter_base + g / n);
+    let key = segment_key(params, g / n);
     let s = params.stride;
     var v = load3(IV, g);
     var p = load3(IP, g);

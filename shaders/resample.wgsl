@@ -38,10 +38,6 @@ fn slot(wid: vec3<u32>, nwg: vec3<u32>, lid: u32) -> u32 {
     return group_index(wid, nwg) * WG + lid;
 }
 
-fn segment_key(seg: u32) -> vec2<u32> {
-    return philox_key(params.rng.seed_lo, params.rng.seed_hi, params.rng.filter_base + seg);
-}
-
 // Does segment `seg` resample this step? N_eff < ess_frac * n.
 fn wants_resample(seg: u32, n: u32) -> bool {
     return stats[4u * seg + 3u] < params.ess_frac * f32(n);
@@ -91,7 +87,7 @@ fn systematic(@builtin(workgroup_id) wid: vec3<u32>,
     let total = cdf[base + n - 1u];
     var a = i;
     if usable(total) && wants_resample(seg, n) {
-        let u = u32_to_unit_f32(philox4x32_10(philox_counter(0u, params.rng.step, params.stream), segment_key(seg)).x);
+        let u = u32_to_unit_f32(philox4x32_10(philox_counter(0u, params.rng.step, params.stream), segment_key(params, seg)).x);
         a = search_cdf(base, n, strata_position(i, u, total, params.inv_m));
     }
     ancestors[g] = a;
@@ -113,7 +109,7 @@ fn stratified(@builtin(workgroup_id) wid: vec3<u32>,
     let total = cdf[base + n - 1u];
     var a = i;
     if usable(total) && wants_resample(seg, n) {
-        let u = u32_to_unit_f32(philox4x32_10(philox_counter(i, params.rng.step, params.stream), segment_key(seg)).x);
+        let u = u32_to_unit_f32(philox4x32_10(philox_counter(i, params.rng.step, params.stream), segment_key(params, seg)).x);
         a = search_cdf(base, n, strata_position(i, u, total, params.inv_m));
     }
     ancestors[g] = a;
@@ -135,7 +131,7 @@ fn multinomial(@builtin(workgroup_id) wid: vec3<u32>,
     let total = cdf[base + n - 1u];
     var a = i;
     if usable(total) && wants_resample(seg, n) {
-        let u = u32_to_unit_f32(philox4x32_10(philox_counter(i, params.rng.step, params.stream), segment_key(seg)).x);
+        let u = u32_to_unit_f32(philox4x32_10(philox_counter(i, params.rng.step, params.stream), segment_key(params, seg)).x);
         a = search_cdf(base, n, min(u * total, below(total)));
     }
     ancestors[g] = a;
@@ -155,7 +151,7 @@ fn metropolis(@builtin(workgroup_id) wid: vec3<u32>,
     let seg = g / n;
     let i = g % n;
     let base = seg * n;
-    let key = segment_key(seg);
+    let key = segment_key(params, seg);
     var k = i;
     var wk = cdf[base + i];
     var x = vec4<u32>(0u);
@@ -244,7 +240,7 @@ fn partial_resample(@builtin(workgroup_id) wid: vec3<u32>,
         let inv_m = 1.0 / f32(m);
         let scheme = params.n_iter;
         let word = select(j, 0u, scheme == 0u);
-        let u = u32_to_unit_f32(philox4x32_10(philox_counter(word, params.rng.step, params.stream), segment_key(seg)).x);
+        let u = u32_to_unit_f32(philox4x32_10(philox_counter(word, params.rng.step, params.stream), segment_key(params, seg)).x);
         var x = min(u * total, below(total));
         if scheme < 2u {
             x = strata_position(j, u, total, inv_m);

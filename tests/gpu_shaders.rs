@@ -33,7 +33,7 @@ fn every_kernel_validates_after_expansion() {
 #[test]
 fn every_shared_module_validates_on_its_own() {
     for (name, source) in SHARED {
-        // rng and attitude use no layout item, layout none of theirs.
+        // each shared module imports what it uses (rng: layout).
         validate(name, &expand(source).expect("expands"));
     }
 }

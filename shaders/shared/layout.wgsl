@@ -25,7 +25,7 @@ struct Dims {
 }
 
 // Philox key and step of one filter step (layout::RngParams): the key of
-// segment b is philox_key(seed_lo, seed_hi, filter_base + b).
+// segment b is rng.wgsl's segment_key (with KernelParams.seed_stride).
 struct RngParams {
     seed_lo: u32,
     seed_hi: u32,
@@ -52,7 +52,9 @@ struct KernelParams {
     // A scalar some kernels take: decide's collapse_ess (particles);
     // reset_weights' log-weight after a resampling (0 by default).
     scalar: f32,
-    pad2: u32,
+    // Seed step between segments (layout::SegmentKeys; 0: segments are the
+    // filters of one run).
+    seed_stride: u32,
 }
 
 // Per-filter weight summary (layout::WeightStats): the log-weight maximum,

@@ -4,6 +4,8 @@
 // 16-bit limbs exactly as `rng::mulhi_limbs` does; the integers are then
 // bit-identical to the CPU's. Normals go through our own ln/cos/sin
 // polynomials (the same operations as the CPU's) and sqrt.
+// segment_key reads the dispatch's KernelParams (layout).
+//#import layout
 
 const PHILOX_M0: u32 = 0xD2511F53u;
 const PHILOX_M1: u32 = 0xCD9E8D57u;
@@ -50,6 +52,19 @@ fn philox4x32_10(counter: vec4<u32>, key: vec2<u32>) -> vec4<u32> {
 // Key of one filter in one run (rng::philox_key): [seed_lo, seed_hi ^ filter].
 fn philox_key(seed_lo: u32, seed_hi: u32, filter_id: u32) -> vec2<u32> {
     return vec2<u32>(seed_lo, seed_hi ^ filter_id);
+}
+
+// Key of segment `seg` of a dispatch (layout::SegmentKeys::key): filter
+// filter_base + seg of the run seed when seed_stride = 0, else filter
+// filter_base of the run seed + seg * seed_stride (a 64-bit sum).
+fn segment_key(p: KernelParams, seg: u32) -> vec2<u32> {
+    if p.seed_stride == 0u {
+        return philox_key(p.rng.seed_lo, p.rng.seed_hi, p.rng.filter_base + seg);
+    }
+    let add = seg * p.seed_stride;
+    let lo = p.rng.seed_lo + add;
+    let hi = p.rng.seed_hi + select(0u, 1u, lo < add);
+    return philox_key(lo, hi, p.rng.filter_base);
 }
 
 // Counter of one draw (rng::philox_counter): [particle, step, stream, 0].

@@ -26,6 +26,7 @@ use super::{Stage, StageRunner};
 use crate::backend::cpu::normalize::normalize;
 use crate::backend::cpu::weight::{weight, WeightInput};
 use crate::backend::gpu::context::{GpuBuffer, Recorder};
+use crate::backend::gpu::layout::SegmentKeys;
 use crate::backend::gpu::propagate::Propagate;
 use crate::backend::gpu::resample::ALWAYS;
 use crate::backend::gpu::weight::Weight;
@@ -101,7 +102,16 @@ impl<'a> GpuBench<'a> {
         normalize(&mut lw, &mut w).map_err(|e| Error::Other(format!("benchmark weights: {e}")))?;
         let logw0 = ctx.storage_from("bench log-weights", &lw)?;
         let plan = |pop: &GpuPopulation| {
-            Propagate::new(ctx, k, pop.state(), n32, 1, COMPONENTS, BENCH_SEED, 0, cap)
+            Propagate::new(
+                ctx,
+                k,
+                pop.state(),
+                n32,
+                1,
+                COMPONENTS,
+                SegmentKeys::filters(BENCH_SEED, 0),
+                cap,
+            )
         };
         let wplans = |pop: &GpuPopulation| -> Result<Vec<Weight>> {
             [&inp.dvl, &inp.compass, &inp.depth]

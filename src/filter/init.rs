@@ -48,6 +48,23 @@ fn diag9(sv: Vector3<f64>, sp: Vector3<f64>, sa: Vector3<f64>) -> SMatrix<f64, 9
 }
 
 impl InitialState {
+    /// The state as an [`Estimate`] (what a filter reports before its
+    /// first step), with effective sample size `ess` (particle filters).
+    pub fn estimate(&self, ess: Option<f64>) -> super::api::Estimate {
+        super::api::Estimate {
+            t: self.t,
+            pos: self.pos,
+            q: self.q,
+            vel: self.vel,
+            cov_pos: Matrix3::from_fn(|a, b| self.cov[(3 + a, 3 + b)]),
+            cov_vel: Matrix3::from_fn(|a, b| self.cov[(a, b)]),
+            cov_nav: Some(self.cov),
+            ess,
+            gyro_bias: None,
+            accel_bias: None,
+        }
+    }
+
     /// From a truth row with `[initial]`'s sigmas (the state equals truth).
     pub fn from_truth(row: &TruthRow, sig: &InitialSigmas) -> Self {
         InitialState {

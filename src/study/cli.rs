@@ -13,7 +13,7 @@
 
 use std::path::PathBuf;
 
-use super::montecarlo::{run_study, Shard, StudyOptions};
+use super::montecarlo::{run_study, Shard, StudyOptions, DEFAULT_BATCH};
 use super::report::{report, ReportOptions};
 use super::run::{BackendChoice, InitMode};
 use crate::filter::resampling::ResamplingScheme;
@@ -71,6 +71,10 @@ pub struct MontecarloArgs {
     /// Worker threads (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Runs of a particle filter batched together when it runs on the GPU
+    /// (1: one GPU filter per run); the numbers do not depend on it.
+    #[arg(long, default_value_t = DEFAULT_BATCH)]
+    pub batch: usize,
     /// Study folder (created; an existing one is resumed).
     #[arg(long)]
     pub out: PathBuf,
@@ -128,6 +132,7 @@ impl MontecarloArgs {
             series_rate_hz: self.series_rate,
             shard: self.shard.as_deref().map(str::parse::<Shard>).transpose()?,
             threads: self.threads,
+            batch: self.batch,
             out: self.out.clone(),
             progress: !self.quiet,
         })

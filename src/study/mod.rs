@@ -3,8 +3,12 @@
 //! report and figures.
 
 pub mod aggregate;
+#[cfg(feature = "gpu")]
+pub mod batch;
 pub mod cli;
 pub mod figures;
+#[cfg(feature = "gpu")]
+mod gpu_study;
 pub mod metrics;
 pub mod montecarlo;
 pub mod records;

@@ -25,8 +25,8 @@ use super::records::{
     is_particle_filter, round_sig, write_json_atomic, CellKey, NeesBlocks, RunRecord, SeriesRecord,
     SessionRecord, TruthTrack,
 };
-use super::run::{run_log, RunResult, RunSpec, FILTER_NAMES};
-pub use super::spec::{Shard, StudyOptions, StudySpec, SPEC_KEYS, STUDY_FORMAT};
+use super::run::{run_log, BackendChoice, RunResult, RunSpec, FILTER_NAMES};
+pub use super::spec::{Shard, StudyOptions, StudySpec, DEFAULT_BATCH, SPEC_KEYS, STUDY_FORMAT};
 use crate::log::MissionLog;
 use crate::sim::{simulate, Case, Scenario, SimOptions};
 use crate::{Error, Result};
@@ -85,6 +85,12 @@ fn validate(opts: &StudyOptions) -> Result<()> {
     if opts.threads == Some(0) {
         return Err(Error::param("threads", "expected at least 1"));
     }
+    if opts.batch == 0 {
+        return Err(Error::param(
+            "batch",
+            "expected at least 1 run per GPU batch (1: no batching)",
+        ));
+    }
     Ok(())
 }
 
@@ -129,10 +135,11 @@ fn bind_folder(dir: &Path, spec: &StudySpec) -> Result<()> {
     write_json_atomic(&path, &stored, true)
 }
 
-struct Job {
-    case: u32,
-    run: u64,
-    cells: Vec<CellKey>,
+/// One (case, run) of the study and the cells it still lacks.
+pub(super) struct Job {
+    pub(super) case: u32,
+    pub(super) run: u64,
+    pub(super) cells: Vec<CellKey>,
 }
 
 /// Run the study `opts` (see the module docs); `Ok` when every asked-for
@@ -209,7 +216,47 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyOutcome> {
         write_json_atomic(&session_path, &session, true)
     };
     write_session(false)?;
+    let on_cell = |job: &Job, cell: &CellKey| {
+        computed.fetch_add(1, Ordering::Relaxed);
+        bar.set_message(format!(
+            "case {} {} run {}",
+            job.case,
+            cell.label(),
+            job.run
+        ));
+        bar.inc(1);
+    };
+    let on_simulated = |count: usize| {
+        simulated.fetch_add(count, Ordering::Relaxed);
+        // best effort: the run records are what matter
+        let _ = write_session(false);
+    };
+    let fail = |e: Error| {
+        stop.store(true, Ordering::Relaxed);
+        let mut slot = first_err.lock().unwrap_or_else(|p| p.into_inner());
+        slot.get_or_insert(e);
+    };
+    #[cfg(feature = "gpu")]
+    let gpu_batch = super::gpu_study::batching(opts);
+    #[cfg(not(feature = "gpu"))]
+    let gpu_batch: Option<usize> = None;
     let work = || {
+        #[cfg(feature = "gpu")]
+        if let Some(b) = gpu_batch {
+            let ctx = super::gpu_study::Chunks {
+                opts,
+                spec: &spec,
+                scenario: &scenario,
+                truth_written: &truth_written,
+                on_cell: &on_cell,
+                on_simulated: &on_simulated,
+            };
+            if let Err(e) = ctx.run(&jobs, b) {
+                fail(e);
+            }
+            return;
+        }
+        let _ = gpu_batch;
         (0..workers).into_par_iter().for_each(|_| loop {
             if stop.load(Ordering::Relaxed) {
                 return;
@@ -217,27 +264,11 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyOutcome> {
             let i = next.fetch_add(1, Ordering::Relaxed);
             let Some(job) = jobs.get(i) else { return };
             let res = run_job(opts, &spec, &scenario, job, &truth_written, |cell| {
-                computed.fetch_add(1, Ordering::Relaxed);
-                bar.set_message(format!(
-                    "case {} {} run {}",
-                    job.case,
-                    cell.label(),
-                    job.run
-                ));
-                bar.inc(1);
+                on_cell(job, cell)
             });
             match res {
-                Ok(()) => {
-                    simulated.fetch_add(1, Ordering::Relaxed);
-                    // best effort: the run records are what matter
-                    let _ = write_session(false);
-                }
-                Err(e) => {
-                    stop.store(true, Ordering::Relaxed);
-                    let mut slot = first_err.lock().unwrap_or_else(|p| p.into_inner());
-                    slot.get_or_insert(e);
-                    return;
-                }
+                Ok(()) => on_simulated(1),
+                Err(e) => return fail(e),
             }
         })
     };
@@ -278,6 +309,69 @@ fn progress_bar(show: bool, total: usize) -> ProgressBar {
     bar
 }
 
+/// Run `run`'s noise seed (also its filters' seed).
+pub(super) fn noise_seed(spec: &StudySpec, run: u64) -> u64 {
+    spec.base_seed.wrapping_add(run)
+}
+
+/// Simulate the log of one (case, run).
+pub(super) fn simulate_job(spec: &StudySpec, scenario: &Scenario, job: &Job) -> Result<MissionLog> {
+    let sim = SimOptions {
+        case: Case::from_number(job.case)?,
+        seed: noise_seed(spec, job.run),
+        noise: true,
+        progress: false,
+    };
+    simulate(scenario, &sim)
+}
+
+/// What `auvnav run` is told for `cell` of the run with `noise_seed`
+/// (`--backend` is the particle filters'; Kalman filters run on the CPU).
+pub(super) fn cell_spec(opts: &StudyOptions, cell: &CellKey, noise_seed: u64) -> RunSpec {
+    RunSpec {
+        filter: cell.filter.clone(),
+        particles: cell.particles.unwrap_or(opts.config.particle.particles),
+        resampling: opts.resampling,
+        backend: if is_particle_filter(&cell.filter) {
+            opts.backend
+        } else {
+            BackendChoice::Cpu
+        },
+        gps: opts.gps,
+        init: opts.init,
+        seed: noise_seed,
+        config: opts.config,
+        particle: opts.config.particle,
+        output_rate_hz: opts.output_rate_hz,
+    }
+}
+
+/// Write the run record of `cell`, run `run`, from its result.
+pub(super) fn save_run(
+    opts: &StudyOptions,
+    cell: &CellKey,
+    run: u64,
+    noise_seed: u64,
+    log: &MissionLog,
+    result: &RunResult,
+) -> Result<()> {
+    let record = make_record(cell, run, noise_seed, log, result, opts)?;
+    write_json_atomic(&cell.run_path(&opts.out, run), &record, false)
+}
+
+/// Run `cell` on the log of run `run` by itself and save it.
+pub(super) fn run_cell(
+    opts: &StudyOptions,
+    spec: &StudySpec,
+    cell: &CellKey,
+    run: u64,
+    log: &MissionLog,
+) -> Result<()> {
+    let seed = noise_seed(spec, run);
+    let result = run_log(log, &cell_spec(opts, cell, seed), |_, _| {})?;
+    save_run(opts, cell, run, seed, log, &result)
+}
+
 /// Simulate one (case, run) and run every missing cell on it.
 fn run_job(
     opts: &StudyOptions,
@@ -287,38 +381,16 @@ fn run_job(
     truth_written: &Mutex<BTreeSet<u32>>,
     mut on_done: impl FnMut(&CellKey),
 ) -> Result<()> {
-    let noise_seed = spec.base_seed.wrapping_add(job.run);
-    let sim = SimOptions {
-        case: Case::from_number(job.case)?,
-        seed: noise_seed,
-        noise: true,
-        progress: false,
-    };
-    let log = simulate(scenario, &sim)?;
+    let log = simulate_job(spec, scenario, job)?;
     write_truth_once(opts, &log, job.case, truth_written)?;
     for cell in &job.cells {
-        let run_spec = RunSpec {
-            filter: cell.filter.clone(),
-            particles: cell.particles.unwrap_or(opts.config.particle.particles),
-            resampling: opts.resampling,
-            backend: opts.backend,
-            gps: opts.gps,
-            init: opts.init,
-            seed: noise_seed,
-            config: opts.config,
-            particle: opts.config.particle,
-            output_rate_hz: opts.output_rate_hz,
-            ..RunSpec::default()
-        };
-        let result = run_log(&log, &run_spec, |_, _| {})?;
-        let record = make_record(cell, job.run, noise_seed, &log, &result, opts)?;
-        write_json_atomic(&cell.run_path(&opts.out, job.run), &record, false)?;
+        run_cell(opts, spec, cell, job.run, &log)?;
         on_done(cell);
     }
     Ok(())
 }
 
-fn write_truth_once(
+pub(super) fn write_truth_once(
     opts: &StudyOptions,
     log: &MissionLog,
     case: u32,

@@ -45,41 +45,94 @@ pub struct ReplayOutput {
     pub wall_s: f64,
 }
 
+/// A replay that stops at each output instant, so several runs can be
+/// driven side by side (the batched GPU runs): [`Replayer::advance`] pushes
+/// samples until the next estimate is due. [`replay`] is the plain loop
+/// over it.
+#[derive(Debug, Clone)]
+pub struct Replayer {
+    samples: Vec<SensorSample>,
+    next: usize,
+    period: f64,
+    next_out: f64,
+    flushed: bool,
+}
+
+impl Replayer {
+    /// The replay of every sample of `log` from the navigator's time on,
+    /// with an estimate every `1/output_rate_hz` seconds of mission time.
+    pub fn new(nav: &Navigator, log: &MissionLog, output_rate_hz: f64) -> Result<Replayer> {
+        if !(output_rate_hz > 0.0 && output_rate_hz.is_finite()) {
+            return Err(crate::Error::param(
+                "output_rate_hz",
+                format!("expected > 0, got {output_rate_hz}"),
+            ));
+        }
+        Ok(Replayer {
+            samples: merged_samples(log, nav.time()),
+            next: 0,
+            period: 1.0 / output_rate_hz,
+            next_out: nav.time(),
+            flushed: false,
+        })
+    }
+
+    /// Push samples until an estimate is due (`Ok(true)`: read it now, at
+    /// the first IMU sample at or after the output instant) or the log ends
+    /// (`Ok(false)`, after the navigator's flush).
+    pub fn advance(&mut self, nav: &mut Navigator) -> Result<bool> {
+        while let Some(s) = self.samples.get(self.next).copied() {
+            self.next += 1;
+            let is_imu = matches!(s, SensorSample::Imu(_));
+            nav.push(s)?;
+            if is_imu && nav.time() >= self.next_out - 1e-9 {
+                let p = self.period;
+                self.next_out += p * ((nav.time() - self.next_out) / p + 1.0).floor().max(1.0);
+                return Ok(true);
+            }
+        }
+        if !self.flushed {
+            nav.flush()?;
+            self.flushed = true;
+        }
+        Ok(false)
+    }
+
+    /// Samples pushed so far and in all.
+    pub fn progress(&self) -> (usize, usize) {
+        (self.next, self.samples.len())
+    }
+
+    /// Estimates a replay of this log will read (an upper bound, for
+    /// allocation).
+    pub fn expected_estimates(&self) -> usize {
+        ((log_span(&self.samples) / self.period) as usize).saturating_add(2)
+    }
+}
+
 /// Push every sample of `log` from the navigator's time on, reading the
 /// estimate every `1/output_rate_hz` seconds of mission time (at the first
 /// IMU sample at or after each output instant). `on_progress(done, total)`
-/// is called every 4096 samples.
+/// is called about every 4096 samples.
 pub fn replay(
     nav: &mut Navigator,
     log: &MissionLog,
     output_rate_hz: f64,
     mut on_progress: impl FnMut(usize, usize),
 ) -> Result<ReplayOutput> {
-    if !(output_rate_hz > 0.0 && output_rate_hz.is_finite()) {
-        return Err(crate::Error::param(
-            "output_rate_hz",
-            format!("expected > 0, got {output_rate_hz}"),
-        ));
-    }
     let start = Instant::now();
-    let samples = merged_samples(log, nav.time());
-    let period = 1.0 / output_rate_hz;
-    let mut next_out = nav.time();
-    let mut estimates =
-        Vec::with_capacity(((log_span(&samples) / period) as usize).saturating_add(2));
-    let total = samples.len();
-    for (i, s) in samples.into_iter().enumerate() {
-        let is_imu = matches!(s, SensorSample::Imu(_));
-        nav.push(s)?;
-        if is_imu && nav.time() >= next_out - 1e-9 {
-            estimates.push(nav.estimate());
-            next_out += period * ((nav.time() - next_out) / period + 1.0).floor().max(1.0);
-        }
-        if i % 4096 == 0 {
-            on_progress(i, total);
+    let mut r = Replayer::new(nav, log, output_rate_hz)?;
+    let mut estimates = Vec::with_capacity(r.expected_estimates());
+    let mut said = 0;
+    while r.advance(nav)? {
+        estimates.push(nav.estimate());
+        let (done, total) = r.progress();
+        if done >= said + 4096 {
+            on_progress(done, total);
+            said = done;
         }
     }
-    nav.flush()?;
+    let (_, total) = r.progress();
     on_progress(total, total);
     Ok(ReplayOutput {
         estimates,

@@ -11,10 +11,12 @@ use serde::{Deserialize, Serialize};
 use super::metrics::{score, ErrorSeries, ScoreOptions};
 use super::replay::replay;
 use super::summary::RunSummary;
-use crate::filter::particle::{build_particle_filter, ParticleConfig, ParticleKind};
+use crate::filter::navigator::NavigatorStats;
+use crate::filter::particle::{build_particle_filter, ParticleConfig, ParticleKind, ParticleStats};
 use crate::filter::resampling::ResamplingScheme;
 use crate::filter::{
-    kalman, Estimate, Filter, FilterConfig, GpsMode, InitialState, Navigator, NavigatorConfig,
+    kalman, Estimate, Filter, FilterConfig, FilterStats, GpsMode, InitialState, Navigator,
+    NavigatorConfig,
 };
 use crate::log::{EstimateRow, MissionLog, MissionMeta};
 use crate::{Error, Result};
@@ -326,17 +328,52 @@ pub fn run_log(
     let built = build_filter(spec, &init, &log.meta)?;
     let mut nav = Navigator::new(built.filter, NavigatorConfig::default())?;
     let out = replay(&mut nav, log, spec.output_rate_hz, on_progress)?;
-    let rows: Vec<EstimateRow> = out.estimates.iter().map(|e| e.to_row()).collect();
+    let done = FinishedRun {
+        estimates: out.estimates,
+        filter_stats: nav.filter_stats(),
+        particle_stats: nav.filter().particle_stats(),
+        nav_stats: nav.stats(),
+        wall_s: out.wall_s,
+        steps: out.steps,
+        backend: built.backend,
+        adapter: built.adapter,
+    };
+    finish_run(log, spec, done)
+}
+
+/// What a finished replay hands to [`finish_run`].
+pub struct FinishedRun<'a> {
+    /// The estimates at the output rate.
+    pub estimates: Vec<Estimate>,
+    /// The filter's counters.
+    pub filter_stats: &'a FilterStats,
+    /// The particle filter's counters.
+    pub particle_stats: Option<ParticleStats>,
+    /// The navigator's counters.
+    pub nav_stats: &'a NavigatorStats,
+    /// Wall time of the run (s).
+    pub wall_s: f64,
+    /// IMU samples used.
+    pub steps: u64,
+    /// `cpu` or `gpu`.
+    pub backend: String,
+    /// The GPU adapter, when on the GPU.
+    pub adapter: Option<super::summary::AdapterSummary>,
+}
+
+/// Score a finished run against the log's truth and write its summary.
+pub fn finish_run(log: &MissionLog, spec: &RunSpec, done: FinishedRun<'_>) -> Result<RunResult> {
+    let rows: Vec<EstimateRow> = done.estimates.iter().map(|e| e.to_row()).collect();
     let (metrics, series) = match log.truth.as_deref() {
         Some(truth) if !truth.is_empty() => {
-            let covs: Vec<_> = out.estimates.iter().map(|e| e.cov_nav).collect();
+            let covs: Vec<_> = done.estimates.iter().map(|e| e.cov_nav).collect();
             let (m, s) = score(truth, &rows, Some(&covs), &score_options(&log.meta))?;
             (Some(m), Some(s))
         }
         _ => (None, None),
     };
-    let stats = nav.filter_stats().clone();
-    let nstats = nav.stats().clone();
+    let stats = done.filter_stats;
+    let nstats = done.nav_stats;
     let mut counts = BTreeMap::new();
     for (k, c) in &stats.sensors {
         counts.insert(format!("accepted_{k}"), c.accepted);
@@ -344,7 +381,7 @@ pub fn run_log(
     counts.insert("covariance_recoveries".into(), stats.covariance_recoveries);
     counts.insert("degeneracy_events".into(), stats.degeneracy_events);
     counts.insert("resets".into(), stats.resets);
-    if let Some(ps) = nav.filter().particle_stats() {
+    if let Some(ps) = done.particle_stats {
         counts.insert("pf_updates".into(), ps.updates);
         counts.insert("pf_resamples".into(), ps.resamples);
         counts.insert("pf_injected".into(), ps.injected);
@@ -360,19 +397,19 @@ pub fn run_log(
     let summary = RunSummary {
         metrics,
         rejected: stats.rejected_by_sensor(),
-        wall_s: Some(out.wall_s),
-        steps: Some(out.steps),
-        backend: Some(built.backend),
-        adapter: built.adapter,
+        wall_s: Some(done.wall_s),
+        steps: Some(done.steps),
+        backend: Some(done.backend),
+        adapter: done.adapter,
         filter: Some(spec.filter.clone()),
         particles: (!matches!(spec.filter.as_str(), "ekf" | "ukf" | "eskf"))
             .then_some(spec.particles),
-        events: stats.last_event.into_iter().collect(),
+        events: stats.last_event.clone().into_iter().collect(),
         counts,
     };
     Ok(RunResult {
         rows,
-        estimates: out.estimates,
+        estimates: done.estimates,
         summary,
         series,
     })

@@ -100,11 +100,18 @@ pub struct StudyOptions {
     pub shard: Option<Shard>,
     /// Worker threads (default: rayon's, one per core).
     pub threads: Option<usize>,
+    /// Runs of one particle filter batched together on the GPU (the
+    /// bootstrap and MAPR filters when they run on the GPU; 1: one GPU
+    /// filter per run). A run's numbers do not depend on it.
+    pub batch: usize,
     /// The study folder.
     pub out: PathBuf,
     /// Show a progress bar on stderr.
     pub progress: bool,
 }
+
+/// Default runs per GPU batch ([`StudyOptions::batch`]).
+pub const DEFAULT_BATCH: usize = 64;
 
 impl Default for StudyOptions {
     fn default() -> Self {
@@ -124,6 +131,7 @@ impl Default for StudyOptions {
             series_rate_hz: 1.0,
             shard: None,
             threads: None,
+            batch: DEFAULT_BATCH,
             out: PathBuf::from("study"),
             progress: false,
         }

@@ -97,7 +97,7 @@ fn too_many(seg_len: u32, segments: u32) -> Error {
 }
 
 /// Philox key and step of one filter step (`RngParams`): segment `b` uses
-/// `rng::philox_key(seed, filter_base + b)`.
+/// the key [`SegmentKeys::key`] gives (with [`KernelParams::seed_stride`]).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Pod, Zeroable)]
 pub struct RngParams {
@@ -128,6 +128,89 @@ impl RngParams {
     }
 }
 
+/// Which Philox key each segment of a batched dispatch uses. Segment `b` is
+/// filter `filter_base + b` of the run `seed` when `seed_stride` is 0 (the
+/// filters of one run, [`SegmentKeys::filters`]); else it is filter
+/// `filter_base` of the run `seed + b * seed_stride` ([`SegmentKeys::runs`]:
+/// the runs of a Monte Carlo study, each with its own seed, batched
+/// together). Either way segment `b` draws what the CPU filter of that seed
+/// and filter index draws, so a run gives the same numbers batched or not.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SegmentKeys {
+    /// Seed of segment 0.
+    pub seed: u64,
+    /// Filter index of segment 0.
+    pub filter_base: u32,
+    /// 0 (segments are filters), or the seed step between segments.
+    pub seed_stride: u32,
+}
+
+impl SegmentKeys {
+    /// Segments are filters `filter_base, filter_base + 1, ..` of run `seed`.
+    pub fn filters(seed: u64, filter_base: u32) -> SegmentKeys {
+        SegmentKeys {
+            seed,
+            filter_base,
+            seed_stride: 0,
+        }
+    }
+
+    /// Segments are runs `first_seed, first_seed + seed_stride, ..`, each
+    /// filter `filter` (`seed_stride` at least 1).
+    pub fn runs(first_seed: u64, filter: u32, seed_stride: u32) -> Result<SegmentKeys> {
+        if seed_stride == 0 {
+            return Err(Error::param(
+                "seed_stride",
+                "runs of a batch need a seed step of at least 1",
+            ));
+        }
+        Ok(SegmentKeys {
+            seed: first_seed,
+            filter_base: filter,
+            seed_stride,
+        })
+    }
+
+    /// Checks that `segments` segments have distinct keys as the device
+    /// computes them (no u32 wrap of `filter_base + b` or `b * seed_stride`).
+    pub fn check(&self, segments: u32) -> Result<()> {
+        let last = u64::from(segments.saturating_sub(1));
+        let (what, top) = if self.seed_stride == 0 {
+            ("filter indices", u64::from(self.filter_base) + last)
+        } else {
+            ("seed offsets", last * u64::from(self.seed_stride))
+        };
+        if top > u64::from(u32::MAX) {
+            return Err(Error::param(
+                "filters",
+                format!("{segments} segments: their {what} pass 2^32 - 1"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The (seed, filter index) of segment `b`.
+    pub fn member(&self, b: u32) -> (u64, u32) {
+        if self.seed_stride == 0 {
+            (self.seed, self.filter_base.wrapping_add(b))
+        } else {
+            let add = b.wrapping_mul(self.seed_stride);
+            (self.seed.wrapping_add(u64::from(add)), self.filter_base)
+        }
+    }
+
+    /// The Philox key of segment `b` (rng.wgsl's `segment_key`).
+    pub fn key(&self, b: u32) -> [u32; 2] {
+        let (seed, filter) = self.member(b);
+        crate::rng::philox_key(seed, filter)
+    }
+
+    /// The uniform's Philox words at `step`.
+    pub fn rng(&self, step: u32) -> RngParams {
+        RngParams::new(self.seed, self.filter_base, step)
+    }
+}
+
 /// Parameters of one dispatch, one struct for every kernel (`KernelParams`,
 /// 64 bytes, a uniform).
 #[repr(C)]
@@ -153,8 +236,9 @@ pub struct KernelParams {
     /// A scalar some kernels take (`decide`: `collapse_ess` in particles;
     /// `reset_weights`: the log-weight after a resampling, 0 by default).
     pub scalar: f32,
-    /// Padding to 64 bytes.
-    pub pad: u32,
+    /// The seed step between segments ([`SegmentKeys::seed_stride`]; 0:
+    /// the segments are filters of one run).
+    pub seed_stride: u32,
 }
 
 impl KernelParams {
@@ -166,16 +250,29 @@ impl KernelParams {
         }
     }
 
+    /// These parameters with the segments' Philox keys `keys` (step 0).
+    pub fn with_keys(self, keys: SegmentKeys) -> KernelParams {
+        KernelParams {
+            rng: keys.rng(0),
+            seed_stride: keys.seed_stride,
+            ..self
+        }
+    }
+
     /// The parameters of a per-particle move over `dims` (B filters x N
     /// particles, `components` state rows `stride = B N` apart): Philox
-    /// `rng`, mode `mode` (`n_iter`; jitter.wgsl's filter selection).
-    pub fn particle_move(dims: Dims, rng: RngParams, mode: u32, components: u32) -> KernelParams {
+    /// `keys`, mode `mode` (`n_iter`; jitter.wgsl's filter selection).
+    pub fn particle_move(
+        dims: Dims,
+        keys: SegmentKeys,
+        mode: u32,
+        components: u32,
+    ) -> KernelParams {
         KernelParams {
-            rng,
             n_iter: mode,
             components,
             stride: dims.seg_len * dims.segments,
-            ..KernelParams::with_dims(dims)
+            ..KernelParams::with_dims(dims).with_keys(keys)
         }
     }
 }

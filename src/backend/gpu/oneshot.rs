@@ -5,7 +5,7 @@
 
 use super::context::GpuContext;
 use super::kernels::{KernelId, Kernels, Step};
-use super::layout::{Dims, ImuStep, KernelParams, RngParams};
+use super::layout::{Dims, ImuStep, KernelParams, RngParams, SegmentKeys};
 use super::propagate::Propagate;
 use super::reduce::{Moments, ReduceOp, Reduction, WeightChain};
 use super::resample::{Gather, Resample, ALWAYS};
@@ -158,9 +158,11 @@ impl<'a> GpuOps<'a> {
         let anc = self.ctx.storage("ancestors", source.len() as u64)?;
         // Zero stats: N_eff 0, so every filter resamples.
         let stats = self.ctx.storage("stats", 4 * u64::from(segments))?;
-        let plan = Resample::new(
-            self.ctx, self.k, scheme, &src, &stats, &anc, n, segments, rng, stream, n_iter, ALWAYS,
+        let keys = SegmentKeys::filters(rng.seed(), rng.filter_base);
+        let mut plan = Resample::new(
+            self.ctx, self.k, scheme, &src, &stats, &anc, n, segments, keys, stream, n_iter, ALWAYS,
         )?;
+        plan.set_step(self.ctx, rng.step)?;
         let mut rec = self.ctx.recorder();
         plan.record(self.ctx, self.k, &mut rec)?;
         self.ctx.submit_and_read(rec, &anc, 0, source.len() as u64)
@@ -215,8 +217,7 @@ impl<'a> GpuOps<'a> {
             n,
             segments,
             components,
-            seed,
-            filter_base,
+            SegmentKeys::filters(seed, filter_base),
             count(per, "steps")?,
         )?;
         plan.set_batch(self.ctx, steps, per_filter, g, true)?;

@@ -11,7 +11,7 @@
 
 use super::context::{GpuBuffer, GpuContext, Recorder};
 use super::kernels::Kernels;
-use super::layout::RngParams;
+use super::layout::SegmentKeys;
 use super::reduce::{Moments, WeightChain};
 use super::resample::{Gather, Resample, ResetWeights};
 use super::scan::Scan;
@@ -97,7 +97,7 @@ impl GpuPopulation {
         } else {
             &cdf
         };
-        let rng = RngParams::new(cfg.seed, cfg.filter_base, 0);
+        let keys = SegmentKeys::filters(cfg.seed, cfg.filter_base);
         let resample = Resample::new(
             ctx,
             k,
@@ -107,7 +107,7 @@ impl GpuPopulation {
             &ancestors,
             n,
             b,
-            rng,
+            keys,
             cfg.stream,
             cfg.metropolis_iters,
             cfg.ess_frac,

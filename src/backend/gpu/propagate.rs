@@ -4,7 +4,7 @@
 
 use super::context::{GpuBuffer, GpuContext, Recorder};
 use super::kernels::{KernelId, Kernels, Step};
-use super::layout::{Dims, ImuStep, KernelParams, PropagateParams, RngParams};
+use super::layout::{Dims, ImuStep, KernelParams, PropagateParams, SegmentKeys};
 use crate::{Error, Result};
 
 /// A planned propagation of `state` (`components` rows of `filters * n`).
@@ -19,9 +19,9 @@ pub struct Propagate {
 }
 
 impl Propagate {
-    /// Plans the propagation of `state` for filters `filter_base ..` of
-    /// run `seed`, with room for `capacity` IMU steps per filter (the most
-    /// between two measurements). `components` is 10 (no bias states) or 16.
+    /// Plans the propagation of `state` for the segments keyed `keys`, with
+    /// room for `capacity` IMU steps per filter (the most between two
+    /// measurements). `components` is 10 (no bias states) or 16.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &GpuContext,
@@ -30,8 +30,7 @@ impl Propagate {
         n: u32,
         filters: u32,
         components: u32,
-        seed: u64,
-        filter_base: u32,
+        keys: SegmentKeys,
         capacity: u32,
     ) -> Result<Propagate> {
         if components != 10 && components != 16 {
@@ -43,11 +42,11 @@ impl Propagate {
         let steps_words = u64::from(capacity.max(1)) * u64::from(filters) * 16;
         let steps = ctx.storage("imu steps", steps_words)?;
         let prop = ctx.uniform("propagate params", &PropagateParams::default())?;
+        keys.check(filters)?;
         let params = KernelParams {
-            rng: RngParams::new(seed, filter_base, 0),
             components,
             stride: n * filters,
-            ..KernelParams::with_dims(Dims::elementwise(n, filters)?)
+            ..KernelParams::with_dims(Dims::elementwise(n, filters)?).with_keys(keys)
         };
         let step = Step::new(ctx, k, KernelId::Propagate, params, &[&steps, state, &prop])?;
         Ok(Propagate {

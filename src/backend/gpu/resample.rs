@@ -7,7 +7,7 @@
 
 use super::context::{GpuBuffer, GpuContext, Recorder};
 use super::kernels::{KernelId, Kernels, Step};
-use super::layout::{Dims, KernelParams, RngParams};
+use super::layout::{Dims, KernelParams, SegmentKeys};
 use crate::filter::resampling::ResamplingScheme;
 use crate::{Error, Result};
 
@@ -84,11 +84,12 @@ impl Resample {
         ancestors: &GpuBuffer,
         n: u32,
         segments: u32,
-        rng: RngParams,
+        keys: SegmentKeys,
         stream: u32,
         n_iter: u32,
         ess_frac: f32,
     ) -> Result<Resample> {
+        keys.check(segments)?;
         let id = match scheme {
             ResamplingScheme::Systematic => KernelId::Systematic,
             ResamplingScheme::Stratified => KernelId::Stratified,
@@ -103,12 +104,11 @@ impl Resample {
             }
         };
         let params = KernelParams {
-            rng,
             stream,
             n_iter,
             inv_m: 1.0 / n.max(1) as f32,
             ess_frac,
-            ..KernelParams::with_dims(Dims::elementwise(n, segments)?)
+            ..KernelParams::with_dims(Dims::elementwise(n, segments)?).with_keys(keys)
         };
         Ok(Resample {
             step: Step::new(ctx, k, id, params, &[source, stats, ancestors])?,

@@ -1,8 +1,15 @@
 //! [`GpuParticleBatch`]: `B` independent particle filters x `N` particles
-//! on the GPU, fed the same mission log, each the twin of the CPU
-//! [`crate::filter::particle::ParticleFilter`] with filter index
-//! `pcfg.filter_index + b` (same initial population, same Philox draws,
-//! same stages; differences are rounding only).
+//! on the GPU, each the twin of a CPU
+//! [`crate::filter::particle::ParticleFilter`] (same initial population,
+//! same Philox draws, same stages; differences are rounding only). The
+//! members are either `B` filters of one run fed the same mission log
+//! ([`GpuParticleBatch::new`]: filter `b` has index `pcfg.filter_index + b`)
+//! or `B` runs of a Monte Carlo study, each with its own seed, initial state,
+//! IMU samples and measurements ([`GpuParticleBatch::new_runs`],
+//! [`GpuParticleBatch::predict_each`], [`GpuParticleBatch::update_each`]:
+//! run `b` has seed `first_seed + b * seed_stride`). The members move in
+//! lockstep: the same IMU step count and the same measurement kind at each
+//! update, each with its own numbers.
 //!
 //! The population stays on the device. IMU samples are collected on the
 //! host and propagated in one dispatch when the next measurement (or an
@@ -42,7 +49,7 @@ use crate::backend::cpu::store::IP;
 use crate::backend::cpu::weight::WeightInput;
 use crate::backend::gpu::context::{GpuBuffer, GpuContext};
 use crate::backend::gpu::kernels::{KernelId, Kernels, Step};
-use crate::backend::gpu::layout::{Dims, KernelParams, MoveKernel, RngParams};
+use crate::backend::gpu::layout::{Dims, KernelParams, MoveKernel, SegmentKeys};
 use crate::backend::gpu::propagate::Propagate;
 use crate::backend::gpu::reduce::{Moments, ReduceOp, Reduction, WeightChain};
 use crate::backend::gpu::resample::{Gather, Resample};
@@ -108,8 +115,11 @@ pub struct GpuParticleBatch {
     p_ref: Vec<Vector3<f64>>,
     t: f64,
     step: u32,
-    pending: Vec<ImuStep>,
-    stats: FilterStats,
+    /// Queued IMU steps, one batch per member (all of equal length).
+    pending: Vec<Vec<ImuStep>>,
+    /// True while every member's queued steps are the same (uploaded once).
+    pending_shared: bool,
+    stats: Vec<FilterStats>,
     device: Vec<DeviceCounters>,
 }
 
@@ -136,6 +146,50 @@ impl GpuParticleBatch {
         seed: u64,
         filters: u32,
     ) -> Result<GpuParticleBatch> {
+        let keys = SegmentKeys::filters(seed, pcfg.filter_index);
+        Self::with_members(
+            kind,
+            pcfg,
+            fcfg,
+            std::slice::from_ref(init),
+            meta,
+            keys,
+            filters,
+        )
+    }
+
+    /// `inits.len()` runs of a Monte Carlo study batched together: run `b`
+    /// starts from `inits[b]` and is the CPU filter of seed `first_seed + b
+    /// * seed_stride` and index `pcfg.filter_index`, so a run gives the same
+    /// numbers batched or alone. The runs share `pcfg`, `fcfg` and the
+    /// mission's sensor figures `meta` (one scenario); feed them with
+    /// [`Self::predict_each`] and [`Self::update_each`].
+    pub fn new_runs(
+        kind: ParticleKind,
+        pcfg: &ParticleConfig,
+        fcfg: &FilterConfig,
+        inits: &[InitialState],
+        meta: &MissionMeta,
+        first_seed: u64,
+        seed_stride: u32,
+    ) -> Result<GpuParticleBatch> {
+        let filters = u32::try_from(inits.len())
+            .map_err(|_| Error::param("runs", "more than 2^32 - 1 runs in one batch"))?;
+        let keys = SegmentKeys::runs(first_seed, pcfg.filter_index, seed_stride)?;
+        Self::with_members(kind, pcfg, fcfg, inits, meta, keys, filters)
+    }
+
+    /// The batch of `filters` members keyed `keys`, member `b` starting
+    /// from `inits[b]` (or `inits[0]` for all when there is one).
+    fn with_members(
+        kind: ParticleKind,
+        pcfg: &ParticleConfig,
+        fcfg: &FilterConfig,
+        inits: &[InitialState],
+        meta: &MissionMeta,
+        keys: SegmentKeys,
+        filters: u32,
+    ) -> Result<GpuParticleBatch> {
         if !matches!(kind, ParticleKind::Bootstrap | ParticleKind::Mapr) {
             return Err(refuse(format!("the `{kind}` particle filter")));
         }
@@ -153,6 +207,17 @@ impl GpuParticleBatch {
         if filters == 0 {
             return Err(Error::param("filters", "need at least one filter"));
         }
+        if inits.len() != 1 && inits.len() != filters as usize {
+            return Err(Error::param(
+                "inits",
+                format!(
+                    "{} initial states for {filters} filters; need 1 or {filters}",
+                    inits.len()
+                ),
+            ));
+        }
+        keys.check(filters)?;
+        let init = &inits[0];
         let (ctx, k) = Kernels::shared()?;
         let n = u32::try_from(pcfg.particles)
             .map_err(|_| Error::param("particles", "more than 2^32 - 1 particles"))?;
@@ -163,12 +228,11 @@ impl GpuParticleBatch {
         let mut nx = 0;
         let mut soa: Vec<Vec<f32>> = Vec::new();
         for b in 0..filters {
+            let (seed_b, filter_b) = keys.member(b);
             let mut c = *pcfg;
-            c.filter_index = pcfg
-                .filter_index
-                .checked_add(b)
-                .ok_or_else(|| Error::param("filters", "filter indices overflow u32"))?;
-            let core = ParticleCore::new(kind, &c, fcfg, init, meta, seed)?;
+            c.filter_index = filter_b;
+            let init_b = inits.get(b as usize).unwrap_or(init);
+            let core = ParticleCore::new(kind, &c, fcfg, init_b, meta, seed_b)?;
             nx = core.p.model().nx();
             if soa.is_empty() {
                 soa = vec![Vec::new(); nx];
@@ -249,7 +313,7 @@ impl GpuParticleBatch {
             &ancestors,
             n,
             filters,
-            RngParams::new(seed, pcfg.filter_index, 0),
+            keys,
             streams::RESAMPLE,
             0,
             1.0,
@@ -273,21 +337,10 @@ impl GpuParticleBatch {
         let rough_k = ctx.storage_from("roughening kernel", &per(&Kernel::diagonal(&rough)))?;
         let floor_k = ctx.storage_from("floor kernel", &per(&floor))?;
         let shifts = ctx.storage("shifts", 3 * u64::from(filters))?;
-        let rng = RngParams::new(seed, pcfg.filter_index, 0);
-        let jit = |mode: u32| KernelParams::particle_move(elem, rng, mode, nx32);
+        let jit = |mode: u32| KernelParams::particle_move(elem, keys, mode, nx32);
         let side = |s: &GpuBuffer| -> Result<Side> {
             Ok(Side {
-                propagate: Propagate::new(
-                    ctx,
-                    k,
-                    s,
-                    n,
-                    filters,
-                    nx32,
-                    seed,
-                    pcfg.filter_index,
-                    IMU_CAPACITY as u32,
-                )?,
+                propagate: Propagate::new(ctx, k, s, n, filters, nx32, keys, IMU_CAPACITY as u32)?,
                 weight: Weight::new(ctx, k, s, &logw, n, filters)?,
                 roughen: Step::new(ctx, k, KernelId::Jitter, jit(1), &[&rough_k, s, &control])?,
                 respread: Step::new(ctx, k, KernelId::Jitter, jit(2), &[&floor_k, s, &control])?,
@@ -310,7 +363,7 @@ impl GpuParticleBatch {
                 ctx,
                 k,
                 pcfg,
-                seed,
+                keys,
                 n,
                 filters,
                 nx32,
@@ -363,8 +416,9 @@ impl GpuParticleBatch {
             p_ref,
             t: init.t,
             step: 0,
-            pending: Vec::new(),
-            stats: FilterStats::default(),
+            pending: vec![Vec::new(); filters as usize],
+            pending_shared: true,
+            stats: vec![FilterStats::default(); filters as usize],
             device: vec![DeviceCounters::default(); filters as usize],
         })
     }
@@ -400,14 +454,24 @@ impl GpuParticleBatch {
         self.ctx.counts()
     }
 
-    /// The host-side counters (predictions, per-sensor outcomes); the
-    /// device's degeneracy counts arrive with each read-back.
+    /// The host-side counters of member 0 (predictions, per-sensor
+    /// outcomes); the device's degeneracy counts arrive with each read-back.
     pub fn stats(&self) -> &FilterStats {
+        &self.stats[0]
+    }
+
+    /// Mutable host-side counters of member 0.
+    pub fn stats_mut(&mut self) -> &mut FilterStats {
+        &mut self.stats[0]
+    }
+
+    /// The host-side counters of every member.
+    pub fn member_stats(&self) -> &[FilterStats] {
         &self.stats
     }
 
-    /// Mutable host-side counters.
-    pub fn stats_mut(&mut self) -> &mut FilterStats {
+    /// Mutable host-side counters of every member.
+    pub fn member_stats_mut(&mut self) -> &mut [FilterStats] {
         &mut self.stats
     }
 
@@ -421,14 +485,59 @@ impl GpuParticleBatch {
         &self.device
     }
 
-    /// Queue the IMU batch (propagated with the next submission).
+    /// Queue the IMU batch for every member (propagated with the next
+    /// submission).
     pub fn predict_batch(&mut self, batch: &[(ImuRow, f64)]) -> Result<()> {
         let first = self.step.wrapping_add(1);
-        let steps = self.setup.imu_steps(batch, first, &mut self.stats)?;
+        let steps = self.setup.imu_steps(batch, first, &mut self.stats[0])?;
+        for (b, p) in self.pending.iter_mut().enumerate() {
+            p.extend_from_slice(&steps);
+            self.stats[b].predictions += batch.len() as u64;
+        }
         self.step = self.step.wrapping_add(steps.len() as u32);
-        self.pending.extend_from_slice(&steps);
         self.t += batch.iter().map(|(_, dt)| dt).sum::<f64>();
-        self.stats.predictions += batch.len() as u64;
+        Ok(())
+    }
+
+    /// Queue one IMU batch per member (`batches[b]` for member `b`): the
+    /// batches must have the same number of steps and the same total `dt`
+    /// (the members share the step counter and the clock), else an error
+    /// and nothing is queued.
+    pub fn predict_each(&mut self, batches: &[&[(ImuRow, f64)]]) -> Result<()> {
+        if batches.len() != self.filters as usize {
+            return Err(Error::param(
+                "imu",
+                format!("{} IMU batches for {} members", batches.len(), self.filters),
+            ));
+        }
+        let span = |b: &[(ImuRow, f64)]| b.iter().map(|(_, dt)| dt).sum::<f64>();
+        let (len0, span0) = (batches[0].len(), span(batches[0]));
+        if let Some(b) = batches
+            .iter()
+            .position(|b| b.len() != len0 || span(b) != span0)
+        {
+            return Err(Error::param(
+                "imu",
+                format!(
+                    "member {b}'s IMU batch ({} steps over {} s) is not in step with member 0's \
+                     ({len0} steps over {span0} s); batched members move in lockstep",
+                    batches[b].len(),
+                    span(batches[b])
+                ),
+            ));
+        }
+        let first = self.step.wrapping_add(1);
+        let mut all = Vec::with_capacity(batches.len());
+        for (b, batch) in batches.iter().enumerate() {
+            all.push(self.setup.imu_steps(batch, first, &mut self.stats[b])?);
+        }
+        for (b, steps) in all.into_iter().enumerate() {
+            self.pending[b].extend_from_slice(&steps);
+            self.stats[b].predictions += len0 as u64;
+        }
+        self.pending_shared = false;
+        self.step = self.step.wrapping_add(len0 as u32);
+        self.t += span0;
         Ok(())
     }
 
@@ -442,18 +551,27 @@ impl GpuParticleBatch {
             self.shift_pending = false;
         }
         let g = self.setup.g as f32;
-        while !self.pending.is_empty() {
-            let take = self.pending.len().min(IMU_CAPACITY);
-            let batch: Vec<ImuStep> = self.pending.drain(..take).collect();
+        let shared = self.pending_shared;
+        while !self.pending[0].is_empty() {
+            let take = self.pending[0].len().min(IMU_CAPACITY);
+            let members = if shared { 1 } else { self.pending.len() };
+            let mut batch: Vec<ImuStep> = Vec::with_capacity(take * members);
+            for p in &mut self.pending {
+                let steps = p.drain(..take);
+                if batch.len() < take * members {
+                    batch.extend(steps);
+                }
+            }
             let side = &self.sides[self.current];
-            side.propagate.set_batch(ctx, &batch, false, g, true)?;
+            side.propagate.set_batch(ctx, &batch, !shared, g, true)?;
             side.propagate.record(ctx, k, rec)?;
-            if !self.pending.is_empty() {
+            if !self.pending[0].is_empty() {
                 // the uniform is rewritten for the next batch: submit this one
                 let full = std::mem::replace(rec, ctx.recorder());
                 ctx.submit(full)?;
             }
         }
+        self.pending_shared = true;
         Ok(())
     }
 
@@ -461,9 +579,38 @@ impl GpuParticleBatch {
     /// submission, no wait. `Ok(None)` when applied; `Ok(Some(reason))`
     /// when skipped (the sensor's section is missing, too few satellites).
     pub fn update(&mut self, m: &Measurement<'_>) -> Result<Option<String>> {
+        let all = vec![*m; self.filters as usize];
+        self.update_each(&all)
+    }
+
+    /// Apply measurement `ms[b]` to member `b`, every member at once (one
+    /// submission, no wait). The measurements must be of one sensor, and
+    /// the members must agree on skipping it (`Ok(Some(reason))`: every
+    /// member skipped it): a measurement some members can use and others
+    /// cannot is an error, nothing applied, since batched members move in
+    /// lockstep.
+    pub fn update_each(&mut self, ms: &[Measurement<'_>]) -> Result<Option<String>> {
+        if ms.len() != self.filters as usize {
+            return Err(Error::param(
+                "measurement",
+                format!("{} measurements for {} members", ms.len(), self.filters),
+            ));
+        }
+        let sensor = ms[0].sensor();
+        if let Some(b) = ms.iter().position(|m| m.sensor() != sensor) {
+            return Err(Error::param(
+                "measurement",
+                format!(
+                    "member {b} got a {} sample where member 0 got a {sensor} sample; \
+                     batched members move in lockstep",
+                    ms[b].sensor()
+                ),
+            ));
+        }
         let mut inputs: Vec<WeightInput> = Vec::with_capacity(self.filters as usize);
         let mut pins = Vec::with_capacity(self.filters as usize);
-        for b in 0..self.filters as usize {
+        let mut skipped: Vec<(usize, String)> = Vec::new();
+        for (b, m) in ms.iter().enumerate() {
             match self
                 .setup
                 .weight_input(m, &self.p_ref[b], self.pcfg.compass_injection)
@@ -472,8 +619,20 @@ impl GpuParticleBatch {
                     inputs.push(inp);
                     pins.push(pin);
                 }
-                Err(reason) => return Ok(Some(reason)),
+                Err(reason) => skipped.push((b, reason)),
             }
+        }
+        if let Some((b, reason)) = skipped.first() {
+            if skipped.len() == ms.len() {
+                return Ok(Some(reason.clone()));
+            }
+            return Err(Error::param(
+                "measurement",
+                format!(
+                    "member {b} skips this {sensor} sample ({reason}) while others use it; \
+                     batched members move in lockstep"
+                ),
+            ));
         }
         let (ctx, k) = (self.ctx, self.k);
         let base = self.step;
@@ -630,8 +789,9 @@ impl GpuParticleBatch {
         }
         ctx.write(&self.shifts, 0, &shifts)?;
         self.shift_pending = true;
-        let dev = self.device.iter().map(|c| u64::from(c.degenerate)).sum();
-        self.stats.degeneracy_events = dev;
+        for (s, c) in self.stats.iter_mut().zip(&self.device) {
+            s.degeneracy_events = u64::from(c.degenerate);
+        }
         Ok(out)
     }
 

@@ -39,18 +39,7 @@ impl GpuParticleFilter {
         seed: u64,
     ) -> Result<Self> {
         let batch = GpuParticleBatch::new(kind, pcfg, fcfg, init, meta, seed, 1)?;
-        let init_est = Estimate {
-            t: init.t,
-            pos: init.pos,
-            q: init.q,
-            vel: init.vel,
-            cov_pos: nalgebra::Matrix3::from_fn(|a, b| init.cov[(3 + a, 3 + b)]),
-            cov_vel: nalgebra::Matrix3::from_fn(|a, b| init.cov[(a, b)]),
-            cov_nav: Some(init.cov),
-            ess: Some(pcfg.particles as f64),
-            gyro_bias: None,
-            accel_bias: None,
-        };
+        let init_est = init.estimate(Some(pcfg.particles as f64));
         Ok(GpuParticleFilter {
             name: kind.name(),
             t: batch.time(),
@@ -167,15 +156,7 @@ impl Filter for GpuParticleFilter {
             Ok(l) => l.clone(),
             Err(p) => p.into_inner().clone(),
         };
-        Some(ParticleStats {
-            updates: u64::from(c.updates),
-            resamples: u64::from(c.resamples),
-            injected: u64::from(c.injected),
-            replaced: u64::from(c.replaced),
-            all_zero: u64::from(c.all_zero),
-            min_ess: None,
-            last_ess: last.and_then(|e| e.ess).map(|x| x as f32),
-        })
+        Some(c.particle_stats(last.and_then(|e| e.ess)))
     }
 
     fn snapshot(&self) -> Result<Snapshot> {

@@ -22,7 +22,7 @@ use crate::backend::cpu::inject::Pinned;
 use crate::backend::cpu::regularize::KernelScales;
 use crate::backend::gpu::context::{GpuBuffer, GpuContext, Recorder};
 use crate::backend::gpu::kernels::{KernelId, Kernels, Step};
-use crate::backend::gpu::layout::{Dims, KernelParams, MoveKernel, RngParams, MAPR_WORDS};
+use crate::backend::gpu::layout::{Dims, KernelParams, MoveKernel, SegmentKeys, MAPR_WORDS};
 use crate::backend::gpu::reduce::{Moments, ReduceOp, Reduction};
 use crate::backend::gpu::scan::Scan;
 use crate::backend::streams;
@@ -86,14 +86,14 @@ pub struct MaprPlan {
 
 impl MaprPlan {
     /// Plans MAPR for `filters` filters of `n` particles with `nx` state
-    /// components, parameters `pcfg`, Philox seed `seed` (filter `b` keyed
-    /// `pcfg.filter_index + b`).
+    /// components, parameters `pcfg`, filter `b` drawing with Philox key
+    /// `keys.key(b)`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         ctx: &GpuContext,
         k: &Kernels,
         pcfg: &ParticleConfig,
-        seed: u64,
+        keys: SegmentKeys,
         n: u32,
         filters: u32,
         nx: u32,
@@ -102,7 +102,6 @@ impl MaprPlan {
         let total = u64::from(n) * u64::from(filters);
         let elem = Dims::elementwise(n, filters)?;
         let per = Dims::elementwise(1, filters)?;
-        let rng = RngParams::new(seed, pcfg.filter_index, 0);
         let n_err = if nx == 16 { 15 } else { 9 };
         let sc = KernelScales::new(pcfg, n_err, n as usize);
         let state_words = ctx.storage("mapr state", u64::from(MAPR_WORDS) * u64::from(filters))?;
@@ -130,7 +129,7 @@ impl MaprPlan {
             n_iter: mode,
             ..KernelParams::with_dims(per)
         };
-        let move_params = |mode: u32| KernelParams::particle_move(elem, rng, mode, nx);
+        let move_params = |mode: u32| KernelParams::particle_move(elem, keys, mode, nx);
         let kept_sum = Reduction::new(ctx, k, ReduceOp::Sum, &kept, n, filters)?;
         let side = |s: usize| -> Result<SideSteps> {
             let m = bind.moments[s];
@@ -300,10 +299,9 @@ impl MaprPlan {
             k,
             KernelId::PartialResample,
             KernelParams {
-                rng,
                 stream: streams::RESAMPLE,
                 n_iter: scheme,
-                ..KernelParams::with_dims(elem)
+                ..KernelParams::with_dims(elem).with_keys(keys)
             },
             &[bind.cdf, &state_words, bind.ancestors],
         )?;

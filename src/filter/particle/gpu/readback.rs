@@ -5,6 +5,7 @@ use nalgebra::{Matrix3, SMatrix, Vector3, Vector4};
 
 use crate::backend::cpu::store::{IBA, IBG, IP, IQ, IV};
 use crate::filter::api::Estimate;
+use crate::filter::particle::core::ParticleStats;
 
 /// What the device counted for one filter (read back with the estimates).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -21,6 +22,22 @@ pub struct DeviceCounters {
     pub replaced: u32,
     /// MAPR: replacements drawn from the measurement.
     pub injected: u32,
+}
+
+impl DeviceCounters {
+    /// The counters as [`ParticleStats`], with the latest estimate's N_eff
+    /// `last_ess` (particles).
+    pub fn particle_stats(&self, last_ess: Option<f64>) -> ParticleStats {
+        ParticleStats {
+            updates: u64::from(self.updates),
+            resamples: u64::from(self.resamples),
+            injected: u64::from(self.injected),
+            replaced: u64::from(self.replaced),
+            all_zero: u64::from(self.all_zero),
+            min_ess: None,
+            last_ess: last_ess.map(|x| x as f32),
+        }
+    }
 }
 
 /// The whole device state of a batch, read back by
