@@ -111,7 +111,7 @@ pub struct StudyOptions {
 }
 
 /// Default runs per GPU batch ([`StudyOptions::batch`]).
-pub const DEFAULT_BATCH: usize = 64;
+pub const DEFAULT_BATCH: usize = 16;
 
 impl Default for StudyOptions {
     fn default() -> Self {
