@@ -8,7 +8,10 @@
 //! the CPU and GPU search the same CDF bit for bit). Systematic, stratified and
 //! multinomial then search it for every slot independently, in parallel over
 //! chunks, with exactly the position arithmetic and probe sequence of
-//! [`crate::filter::resampling`] (same answers bit for bit, tested); residual
+//! [`crate::filter::resampling`] (same answers bit for bit, tested); where
+//! the CDF and the positions do not decrease (systematic and stratified, on
+//! any CDF the scan leaves monotone) each chunk searches its first slot and
+//! walks forward instead, which gives the same answers in O(N + M). Residual
 //! and Metropolis call the sequential references.
 
 use rayon::prelude::*;
@@ -90,6 +93,43 @@ fn search_parallel(cdf: &[f32], out: &mut [u32], pos: impl Fn(usize) -> f32 + Sy
     });
 }
 
+/// [`search_parallel`] for positions that do not decrease with the slot
+/// (systematic, stratified): on a CDF that does not decrease, each chunk
+/// searches its first slot and walks forward from there (O(N + M) instead
+/// of O(M log N)). On such a CDF the answer is the same as the bisection's
+/// for every slot, the number of entries `<= x`; a CDF that decreases
+/// somewhere (rounding in the scan) and a position that decreases go to
+/// the bisection, so the ancestors are always [`search_lanes`]'.
+fn search_ordered(cdf: &[f32], out: &mut [u32], pos: impl Fn(usize) -> f32 + Sync) {
+    if !cdf.par_windows(2).all(|p| p[0] <= p[1]) {
+        return search_parallel(cdf, out, pos);
+    }
+    for_each_item(out.chunks_mut(CHUNK).enumerate().collect(), |(k, c)| {
+        walk_chunk(cdf, c, k * CHUNK, &pos)
+    });
+}
+
+/// One chunk of [`search_ordered`] (`cdf` non-decreasing, `x < cdf[n-1]`).
+fn walk_chunk(cdf: &[f32], out: &mut [u32], base: usize, pos: &(impl Fn(usize) -> f32 + Sync)) {
+    let last = cdf.len() - 1;
+    let mut prev = f32::NAN;
+    let mut j = 0usize;
+    for (t, o) in out.iter_mut().enumerate() {
+        let x = pos(base + t);
+        if x >= prev {
+            while j < last && cdf[j] <= x {
+                j += 1;
+            }
+        } else {
+            // the first slot, or a position below the last one
+            search_lanes(cdf, std::slice::from_mut(o), base + t, pos);
+            j = *o as usize;
+        }
+        *o = j as u32;
+        prev = x;
+    }
+}
+
 /// Stage `resample`: `out.len()` ancestors from the weights `w` (length N,
 /// need not be normalised; finite, non-negative, positive sum) for filter
 /// step `step`. Errors on an empty population or a non-positive total.
@@ -129,11 +169,11 @@ pub fn resample(
                 ResamplingScheme::Systematic => {
                     let u = uniform(0);
                     let stp = total * (1.0 / m as f32);
-                    search_parallel(cdf, out, |i| ((i as f32 + u) * stp).min(xmax));
+                    search_ordered(cdf, out, |i| ((i as f32 + u) * stp).min(xmax));
                 }
                 ResamplingScheme::Stratified => {
                     let stp = total * (1.0 / m as f32);
-                    search_parallel(cdf, out, |i| ((i as f32 + uniform(i)) * stp).min(xmax));
+                    search_ordered(cdf, out, |i| ((i as f32 + uniform(i)) * stp).min(xmax));
                 }
                 _ => search_parallel(cdf, out, |i| (uniform(i) * total).min(xmax)),
             }
@@ -229,4 +269,47 @@ pub fn metropolis_reference(
         },
         out,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The forward walk gives the bisection's ancestors for every slot: on
+    /// a scanned CDF with runs of zero weights (flat stretches), on
+    /// positions that repeat, and on a CDF with a one-ulp dip (where it
+    /// must fall back to the bisection).
+    #[test]
+    fn the_walk_gives_the_bisections_ancestors() {
+        let n = 3 * CHUNK + 101;
+        let w: Vec<f32> = (0..n)
+            .map(|i| {
+                if i % 7 < 3 {
+                    0.0
+                } else {
+                    1.0 + (i as f32 * 0.37).sin().abs()
+                }
+            })
+            .collect();
+        let mut cdf = vec![0.0f32; n];
+        segmented_scan(&w, &mut cdf, n, 1);
+        let total = cdf[n - 1];
+        let xmax = total.next_down();
+        for m in [n, n / 3, 2 * n + 5] {
+            let stp = total * (1.0 / m as f32);
+            let pos = |i: usize| ((i as f32 + 0.4) * stp).min(xmax);
+            let (mut a, mut b) = (vec![0u32; m], vec![0u32; m]);
+            search_parallel(&cdf, &mut a, pos);
+            search_ordered(&cdf, &mut b, pos);
+            assert_eq!(a, b, "M = {m}");
+        }
+        // a dip: the CDF decreases by one ulp at one entry
+        let mut dipped = cdf.clone();
+        dipped[CHUNK + 3] = dipped[CHUNK + 2].next_down();
+        let pos = |i: usize| ((i as f32 + 0.4) * (total / n as f32)).min(xmax);
+        let (mut a, mut b) = (vec![0u32; n], vec![0u32; n]);
+        search_parallel(&dipped, &mut a, pos);
+        search_ordered(&dipped, &mut b, pos);
+        assert_eq!(a, b);
+    }
 }

@@ -246,12 +246,38 @@ pub fn components(m: &WeightInput) -> std::ops::Range<usize> {
 /// per particle).
 pub fn weight(p: &Particles, logw: &mut [f32], m: &WeightInput) {
     match m {
-        WeightInput::Dvl(d) => weigh_each(p, logw, m, |s| dvl_log_likelihood(s, d)),
+        WeightInput::Dvl(d) => weigh_dvl(p, logw, d),
         WeightInput::Compass(c) => weigh_each(p, logw, m, |s| compass_log_likelihood(s, c)),
         WeightInput::Fix(f) => weigh_each(p, logw, m, |s| fix_log_likelihood(s, f)),
         WeightInput::Pseudorange(g) => weigh_each(p, logw, m, |s| pseudorange_log_likelihood(s, g)),
         WeightInput::Depth(d) => weigh_each(p, logw, m, |s| depth_log_likelihood(s, d)),
     }
+}
+
+/// `logw[i] +=` [`dvl_log_likelihood`] of every particle: the same
+/// operations in the same order (bit-identical), over the velocity rows
+/// directly in a loop the compiler vectorises (the DVL is the most frequent
+/// update while submerged).
+fn weigh_dvl(p: &Particles, logw: &mut [f32], m: &DvlInput) {
+    let dm = m.geom.matrix();
+    let d: [[f32; 3]; 4] = std::array::from_fn(|i| std::array::from_fn(|c| dm[(i, c)] as f32));
+    let beams: [f32; 4] = std::array::from_fn(|i| m.beams[i]);
+    let scale = -0.5 * m.inv_var;
+    let (u, v, w) = (p.comp(IV), p.comp(IV + 1), p.comp(IV + 2));
+    for_each_item(logw.chunks_mut(CHUNK).enumerate().collect(), |(k, c)| {
+        let start = k * CHUNK;
+        let end = start + c.len();
+        let (u, v, w) = (&u[start..end], &v[start..end], &w[start..end]);
+        for j in 0..c.len() {
+            let mut ns = 0.0f32;
+            for (di, bi) in d.iter().zip(&beams) {
+                let r = bi - ((di[0] * u[j] + di[1] * v[j]) + di[2] * w[j]);
+                ns += r * r;
+            }
+            let l = scale * ns;
+            c[j] += if l.is_nan() { f32::NEG_INFINITY } else { l };
+        }
+    });
 }
 
 /// `logw[i] += ll(x_i)` (NaN taken as `-inf`, as [`log_likelihood`] does),
@@ -281,6 +307,35 @@ where
 mod tests {
     use super::*;
     use crate::sensors::dvl::dvl_beam_velocities;
+
+    /// The DVL stage's row loop gives exactly the per-particle
+    /// [`log_likelihood`] (and -inf for a NaN velocity).
+    #[test]
+    fn the_dvl_row_loop_is_the_per_particle_likelihood() {
+        let meta = crate::log::MissionMeta::default();
+        let geom = DvlGeometry::try_from(&meta.dvl.unwrap()).unwrap();
+        let m = DvlInput {
+            geom,
+            beams: Vector4::new(0.8, -0.3, 0.41, 1.1),
+            inv_var: 1.0 / (0.0055f32 * 0.0055),
+        };
+        let n = 3 * CHUNK + 17;
+        let mut p = Particles::zeros(super::super::store::StateModel::Nav10, n);
+        for i in 0..n {
+            let x = i as f32 * 1e-3;
+            p.comp_mut(IV)[i] = 1.5 + (x * 7.1).sin() * 0.2;
+            p.comp_mut(IV + 1)[i] = (x * 3.3).cos() * 0.1;
+            p.comp_mut(IV + 2)[i] = (x * 1.7).sin() * 0.05;
+        }
+        p.comp_mut(IV)[5] = f32::NAN;
+        let mut lw = vec![0.25f32; n];
+        weight(&p, &mut lw, &WeightInput::Dvl(m.clone()));
+        for i in 0..n {
+            let want = 0.25 + log_likelihood(&p.get(i), &WeightInput::Dvl(m.clone()));
+            assert_eq!(lw[i].to_bits(), want.to_bits(), "particle {i}");
+        }
+        assert_eq!(lw[5], f32::NEG_INFINITY);
+    }
 
     /// `dvl_beams_f32` gives exactly nalgebra's f32 product over a grid of
     /// velocities and two geometries.
