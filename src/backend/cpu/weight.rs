@@ -329,10 +329,11 @@ mod tests {
         }
         p.comp_mut(IV)[5] = f32::NAN;
         let mut lw = vec![0.25f32; n];
-        weight(&p, &mut lw, &WeightInput::Dvl(m.clone()));
-        for i in 0..n {
-            let want = 0.25 + log_likelihood(&p.get(i), &WeightInput::Dvl(m.clone()));
-            assert_eq!(lw[i].to_bits(), want.to_bits(), "particle {i}");
+        let input = WeightInput::Dvl(m);
+        weight(&p, &mut lw, &input);
+        for (i, got) in lw.iter().enumerate() {
+            let want = 0.25 + log_likelihood(&p.get(i), &input);
+            assert_eq!(got.to_bits(), want.to_bits(), "particle {i}");
         }
         assert_eq!(lw[5], f32::NEG_INFINITY);
     }
