@@ -26,6 +26,10 @@
 //! Philox is a bijection of the counter for a fixed key.
 
 /// Philox4x32 round multiplier for words 0/1 (Random123 `PHILOX_M4x32_0`).
+#[cfg(target_arch = "x86_64")]
+#[path = "rng_avx2.rs"]
+mod avx2;
+
 pub const PHILOX_M0: u32 = 0xD251_1F53;
 /// Philox4x32 round multiplier for words 2/3 (Random123 `PHILOX_M4x32_1`).
 pub const PHILOX_M1: u32 = 0xCD9E_8D57;
@@ -207,7 +211,13 @@ pub fn ln_positive(x: f32) -> f32 {
 #[inline(always)]
 pub fn cos_sin_turn(u: f32) -> (f32, f32) {
     let t = 4.0 * u;
-    let k = (t + 0.5) as u32;
+    // k = u32(t + 1/2) as WGSL converts it (clamped at 0; the same below
+    // 2^30, far outside the domain). Rust's `as` casts saturate, which x86
+    // cannot do on a vector; the clamped value is in range of i32, so the
+    // plain truncating conversion is exact and vectorises.
+    let y = (t + 0.5).max(0.0).min(1_073_741_824.0);
+    // SAFETY: y is finite (max/min drop a NaN) and in [0, 2^30].
+    let k = unsafe { y.to_int_unchecked::<i32>() };
     let f = t - k as f32;
     let r = f * std::f32::consts::FRAC_PI_2;
     let r2 = r * r;
@@ -258,6 +268,13 @@ pub fn box_muller(u1: f32, u2: f32) -> (f32, f32) {
 /// `philox4x32_10([ctr[0][l], .., ctr[3][l]], key)`.
 #[inline(always)]
 pub fn philox4x32_10_lanes<const L: usize>(ctr: [[u32; L]; 4], key: [u32; 2]) -> [[u32; L]; 4] {
+    #[cfg(target_arch = "x86_64")]
+    if L == 8 && std::arch::is_x86_feature_detected!("avx2") {
+        let c8: [[u32; 8]; 4] = std::array::from_fn(|w| std::array::from_fn(|l| ctr[w][l]));
+        // SAFETY: the CPU has AVX2 (checked above).
+        let out = unsafe { avx2::philox8(&c8, key) };
+        return std::array::from_fn(|w| std::array::from_fn(|l| out[w][l]));
+    }
     let mut c = ctr;
     let mut k = key;
     for round in 0..PHILOX_ROUNDS {

@@ -374,8 +374,12 @@ fn propagate_chunk(
         let m = LANES.min(c.len - j);
         let mut b: Block<LANES> = [[0.0; LANES]; MAX_NX];
         for comp in 0..nx {
-            for l in 0..LANES {
-                b[comp][l] = c.x[comp][j + l.min(m - 1)];
+            if m == LANES {
+                b[comp].copy_from_slice(&c.x[comp][j..j + LANES]);
+            } else {
+                for l in 0..LANES {
+                    b[comp][l] = c.x[comp][j + l.min(m - 1)];
+                }
             }
         }
         propagate_block(&mut b, (c.start + j) as u32, steps, prm, model);
