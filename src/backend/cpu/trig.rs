@@ -51,7 +51,7 @@ fn atan_unit(t: f32) -> f32 {
 }
 
 /// `atan2(y, x)` in `[-pi, pi]` (see the module docs); NaN in, NaN out.
-#[inline]
+#[inline(always)]
 pub fn atan2_f32(y: f32, x: f32) -> f32 {
     let (a, b) = (y.abs(), x.abs());
     let swap = a > b;
@@ -86,7 +86,7 @@ fn asin_poly(s: f32) -> f32 {
 }
 
 /// `asin(s)` for `s` in `[-1, 1]` (see the module docs); NaN outside.
-#[inline]
+#[inline(always)]
 pub fn asin_f32(s: f32) -> f32 {
     let a = s.abs();
     let r = if a <= 0.5 {

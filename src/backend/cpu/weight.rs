@@ -162,7 +162,7 @@ pub fn dvl_log_likelihood(s: &State, m: &DvlInput) -> f32 {
 /// straight-line [`atan2_f32`] and [`asin_f32`] of [`super::trig`], the
 /// shader's bits (libm's and WGSL's `atan2`/`asin` differ by up to a few
 /// hundred ulp, 1e-3 in a compass log-likelihood).
-#[inline]
+#[inline(always)]
 pub fn compass_tilt(q: &Vector4<f32>) -> (f32, f32) {
     let (w, x, y, z) = (q[0], q[1], q[2], q[3]);
     let phi = atan2_f32(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y));
@@ -247,7 +247,7 @@ pub fn components(m: &WeightInput) -> std::ops::Range<usize> {
 pub fn weight(p: &Particles, logw: &mut [f32], m: &WeightInput) {
     match m {
         WeightInput::Dvl(d) => weigh_dvl(p, logw, d),
-        WeightInput::Compass(c) => weigh_each(p, logw, m, |s| compass_log_likelihood(s, c)),
+        WeightInput::Compass(c) => weigh_compass(p, logw, c),
         WeightInput::Fix(f) => weigh_each(p, logw, m, |s| fix_log_likelihood(s, f)),
         WeightInput::Pseudorange(g) => weigh_each(p, logw, m, |s| pseudorange_log_likelihood(s, g)),
         WeightInput::Depth(d) => weigh_each(p, logw, m, |s| depth_log_likelihood(s, d)),
@@ -278,6 +278,102 @@ fn weigh_dvl(p: &Particles, logw: &mut [f32], m: &DvlInput) {
             c[j] += if l.is_nan() { f32::NEG_INFINITY } else { l };
         }
     });
+}
+
+/// The compass log-likelihood of one attitude `(w, x, y, z)` written out
+/// straight (no nalgebra, no call: the compiler vectorises the row loop
+/// over it): [`compass_log_likelihood`]'s operations in its order, `R(q)`
+/// of [`rot_quat`], `R^T b` column by column left to right, the roll
+/// residual wrapped by selects, valid for `|residual| < 2 pi` (the second
+/// value; where the `%` of [`crate::attitude::wrap_angle`] returns its
+/// argument exactly).
+#[inline(always)]
+fn compass_lane(w: f32, x: f32, y: f32, z: f32, m: &CompassInput) -> (f32, bool) {
+    let (two_pi, pi) = (std::f32::consts::TAU, std::f32::consts::PI);
+    let phi = atan2_f32(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y));
+    let theta = asin_f32((2.0 * (w * y - z * x)).max(-1.0).min(1.0));
+    let (n, e1, e2, e3) = (w, x, y, z);
+    let r00 = 1.0 - 2.0 * (e2 * e2 + e3 * e3);
+    let r01 = 2.0 * (e1 * e2 - e3 * n);
+    let r02 = 2.0 * (e1 * e3 + e2 * n);
+    let r10 = 2.0 * (e1 * e2 + e3 * n);
+    let r11 = 1.0 - 2.0 * (e1 * e1 + e3 * e3);
+    let r12 = 2.0 * (e2 * e3 - e1 * n);
+    let r20 = 2.0 * (e1 * e3 - e2 * n);
+    let r21 = 2.0 * (e2 * e3 + e1 * n);
+    let r22 = 1.0 - 2.0 * (e1 * e1 + e2 * e2);
+    let bn = &m.b_ned;
+    let b0 = r00 * bn[0] + r10 * bn[1] + r20 * bn[2];
+    let b1 = r01 * bn[0] + r11 * bn[1] + r21 * bn[2];
+    let b2 = r02 * bn[0] + r12 * bn[1] + r22 * bn[2];
+    let a = m.roll - phi;
+    let dr = if a > pi {
+        a - two_pi
+    } else if a <= -pi {
+        a + two_pi
+    } else {
+        a
+    };
+    let dp = m.pitch - theta;
+    let (d0, d1, d2) = (m.field[0] - b0, m.field[1] - b1, m.field[2] - b2);
+    let nsq = d0 * d0 + d1 * d1 + d2 * d2;
+    let l = -0.5 * (m.inv_var_tilt * (dr * dr + dp * dp) + m.inv_var_field * nsq);
+    (l, a.abs() < two_pi)
+}
+
+/// `logw[i] +=` [`compass_log_likelihood`] of every particle, over the
+/// quaternion rows by [`compass_lane`]; particles with a roll residual of
+/// `2 pi` or more (or NaN) are left and then done by the per-particle
+/// function, so every bit is its.
+fn weigh_compass(p: &Particles, logw: &mut [f32], m: &CompassInput) {
+    let rows = [p.comp(IQ), p.comp(IQ + 1), p.comp(IQ + 2), p.comp(IQ + 3)];
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = std::arch::is_x86_feature_detected!("avx2");
+    for_each_item(logw.chunks_mut(CHUNK).enumerate().collect(), |(k, c)| {
+        let start = k * CHUNK;
+        let end = start + c.len();
+        let q = [0, 1, 2, 3].map(|i| &rows[i][start..end]);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: the CPU has AVX2 (checked above).
+        let wide = if avx2 {
+            unsafe { compass_chunk_avx2(c, q, m) }
+        } else {
+            compass_chunk(c, q, m)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let wide = compass_chunk(c, q, m);
+        if wide {
+            for j in 0..c.len() {
+                if !compass_lane(q[0][j], q[1][j], q[2][j], q[3][j], m).1 {
+                    let l = compass_log_likelihood(&p.get(start + j), m);
+                    c[j] += if l.is_nan() { f32::NEG_INFINITY } else { l };
+                }
+            }
+        }
+    });
+}
+
+/// One chunk of [`weigh_compass`]'s fast values; true when some particle
+/// has a roll residual of `2 pi` or more, or NaN (rare: both rolls are in
+/// `[-pi, pi]`), which is left as it is.
+#[inline(always)]
+fn compass_chunk(c: &mut [f32], q: [&[f32]; 4], m: &CompassInput) -> bool {
+    let mut wide = false;
+    for j in 0..c.len() {
+        let (l, ok) = compass_lane(q[0][j], q[1][j], q[2][j], q[3][j], m);
+        wide |= !ok;
+        let add = if l.is_nan() { f32::NEG_INFINITY } else { l };
+        c[j] = if ok { c[j] + add } else { c[j] };
+    }
+    wide
+}
+
+/// [`compass_chunk`] compiled for AVX2 (the same operations, no fused
+/// multiply-add: the same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn compass_chunk_avx2(c: &mut [f32], q: [&[f32]; 4], m: &CompassInput) -> bool {
+    compass_chunk(c, q, m)
 }
 
 /// `logw[i] += ll(x_i)` (NaN taken as `-inf`, as [`log_likelihood`] does),
@@ -336,6 +432,44 @@ mod tests {
             assert_eq!(got.to_bits(), want.to_bits(), "particle {i}");
         }
         assert_eq!(lw[5], f32::NEG_INFINITY);
+    }
+
+    /// The compass stage's row loop gives exactly the per-particle
+    /// [`log_likelihood`]: over attitudes all round (rolls near +-pi, where
+    /// the residual wraps), with a NaN quaternion (-inf) in the same chunk.
+    #[test]
+    fn the_compass_row_loop_is_the_per_particle_likelihood() {
+        let n = 2 * CHUNK + 33;
+        let mut p = Particles::zeros(super::super::store::StateModel::Nav10, n);
+        for i in 0..n {
+            let x = i as f64 / n as f64;
+            let roll = (x * 2.0 - 1.0) * std::f64::consts::PI * 0.999_9;
+            let pitch = (x * 17.0).sin() * 1.2;
+            let yaw = x * 40.0;
+            let q = crate::attitude::quat_from_euler(roll, pitch, yaw);
+            for c in 0..4 {
+                p.comp_mut(IQ + c)[i] = q[c] as f32;
+            }
+        }
+        p.comp_mut(IQ)[CHUNK + 7] = f32::NAN;
+        for roll in [3.1f32, -3.13, 0.2] {
+            let m = CompassInput {
+                roll,
+                pitch: 0.05,
+                field: Vector3::new(0.4, -0.1, 0.9),
+                b_ned: Vector3::new(0.45, 0.02, 0.88),
+                inv_var_tilt: 1.0 / (0.01 * 0.01),
+                inv_var_field: 1.0 / (0.001 * 0.001),
+            };
+            let input = WeightInput::Compass(m);
+            let mut lw = vec![-1.5f32; n];
+            weight(&p, &mut lw, &input);
+            for (i, got) in lw.iter().enumerate() {
+                let want = -1.5 + log_likelihood(&p.get(i), &input);
+                assert_eq!(got.to_bits(), want.to_bits(), "particle {i}, roll {roll}");
+            }
+            assert_eq!(lw[CHUNK + 7], f32::NEG_INFINITY);
+        }
     }
 
     /// `dvl_beams_f32` gives exactly nalgebra's f32 product over a grid of
