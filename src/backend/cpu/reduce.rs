@@ -167,15 +167,22 @@ fn pass(
 }
 
 /// One moments pass: like [`pass`] with blocks of [`MOMENT_BLOCK`], thread
-/// `l` of block `blk` first summing `load(seg, i)` at
-/// `i = blk * MOMENT_BLOCK + r * 256 + l` for `r = 0..MOMENT_PER_THREAD` in
-/// order (the shader's loop), then the sum tree over the 256 thread sums.
-fn moment_pass(seg_len: usize, out: &mut [f32], load: impl Fn(usize, usize) -> f32 + Sync) {
+/// `l` of block `blk` first summing the terms of `i = blk * MOMENT_BLOCK +
+/// r * 256 + l` for `r = 0..MOMENT_PER_THREAD` in order (the shader's
+/// loop), then the sum tree over the 256 thread sums. The terms come a row
+/// of the block at a time: `row(seg, first, acc, set)` writes (`set`) or
+/// adds the terms of particles `first .. first + acc.len()` of segment
+/// `seg` into `acc` element by element, over contiguous slices, so the
+/// loop vectorises; each thread's sum still takes its terms in the order
+/// `r = 0, 1, ..`.
+fn moment_pass(
+    seg_len: usize,
+    out: &mut [f32],
+    row: impl Fn(usize, usize, &mut [f32], bool) + Sync,
+) {
     let blocks = block_count(seg_len, MOMENT_BLOCK);
     let run = |(g, o): (usize, &mut f32)| {
         let (seg, blk) = (g / blocks, g % blocks);
-        // row r of the block at a time (contiguous, so it vectorises);
-        // thread l's sum still takes its values in the order r = 0, 1, ..
         let mut t = [0.0f32; REDUCE_BLOCK];
         for r in 0..MOMENT_PER_THREAD {
             let base = blk * MOMENT_BLOCK + r * REDUCE_BLOCK;
@@ -183,15 +190,7 @@ fn moment_pass(seg_len: usize, out: &mut [f32], load: impl Fn(usize, usize) -> f
                 break;
             }
             let valid = (seg_len - base).min(REDUCE_BLOCK);
-            if r == 0 {
-                for (l, v) in t.iter_mut().enumerate().take(valid) {
-                    *v = load(seg, base + l);
-                }
-            } else {
-                for (l, v) in t.iter_mut().enumerate().take(valid) {
-                    *v += load(seg, base + l);
-                }
-            }
+            row(seg, base, &mut t[..valid], r == 0);
         }
         tree_sum(&mut t);
         *o = t[0];
@@ -200,6 +199,20 @@ fn moment_pass(seg_len: usize, out: &mut [f32], load: impl Fn(usize, usize) -> f
         out.par_iter_mut().enumerate().for_each(run);
     } else {
         out.iter_mut().enumerate().for_each(run);
+    }
+}
+
+/// `acc[k] = term(k)` (`set`) or `acc[k] += term(k)`, for a moments row.
+#[inline(always)]
+fn put(acc: &mut [f32], set: bool, term: impl Fn(usize) -> f32) {
+    if set {
+        for (k, a) in acc.iter_mut().enumerate() {
+            *a = term(k);
+        }
+    } else {
+        for (k, a) in acc.iter_mut().enumerate() {
+            *a += term(k);
+        }
     }
 }
 
@@ -363,8 +376,10 @@ pub fn moments_mean(w: &[f32], rows: &[&[f32]], seg_len: usize, segments: usize)
     let blocks = block_count(seg_len, MOMENT_BLOCK);
     let mut out = vec![0.0; rows.len() * segments * blocks];
     for (x, chunk) in rows.iter().zip(out.chunks_mut(segments * blocks)) {
-        moment_pass(seg_len, chunk, |s, i| {
-            w[s * seg_len + i] * x[s * seg_len + i]
+        moment_pass(seg_len, chunk, |s, first, acc, set| {
+            let at = s * seg_len + first;
+            let (w, x) = (&w[at..at + acc.len()], &x[at..at + acc.len()]);
+            put(acc, set, |k| w[k] * x[k]);
         });
     }
     out
@@ -394,9 +409,12 @@ pub fn moments_cov(
             };
             let (xc, xe) = (rows[c], rows[e]);
             let (mc, me) = (&means[c * segments..], &means[e * segments..]);
-            moment_pass(seg_len, chunk, |s, i| {
-                let p = s * seg_len + i;
-                (w[p] * (xc[p] - mc[s])) * (xe[p] - me[s])
+            moment_pass(seg_len, chunk, |s, first, acc, set| {
+                let at = s * seg_len + first;
+                let len = acc.len();
+                let (w, xc, xe) = (&w[at..at + len], &xc[at..at + len], &xe[at..at + len]);
+                let (mc, me) = (mc[s], me[s]);
+                put(acc, set, |k| (w[k] * (xc[k] - mc)) * (xe[k] - me));
             });
         }
     }
