@@ -1,13 +1,14 @@
 //! [`super::philox4x32_10_lanes`] for eight lanes with AVX2 intrinsics:
 //! the same rounds, the 32 x 32 -> 64 bit products of even and odd lanes
-//! by `vpmuludq` and their halves put back in place by shifts and blends
+//! by `vpmuludq` and their halves put back in place by dword shuffles and
+//! blends
 //! (the compiler's own vectorisation of the generic code shuffles across
 //! the 128-bit halves instead, about twice the work). Integer arithmetic:
 //! the words are the generic code's exactly (tested).
 
 use std::arch::x86_64::{
     __m256i, _mm256_blend_epi32, _mm256_loadu_si256, _mm256_mul_epu32, _mm256_set1_epi32,
-    _mm256_slli_epi64, _mm256_srli_epi64, _mm256_storeu_si256, _mm256_xor_si256,
+    _mm256_shuffle_epi32, _mm256_storeu_si256, _mm256_xor_si256,
 };
 
 use super::{PHILOX_M0, PHILOX_M1, PHILOX_ROUNDS, PHILOX_W0, PHILOX_W1};
@@ -16,10 +17,14 @@ use super::{PHILOX_M0, PHILOX_M1, PHILOX_ROUNDS, PHILOX_W0, PHILOX_W1};
 #[inline]
 #[target_feature(enable = "avx2")]
 fn mul_hi_lo(a: __m256i, m: __m256i) -> (__m256i, __m256i) {
+    // vpmuludq reads the low dword of each qword: the even lanes of `a`, and
+    // of `a` with its dword pairs swapped, the odd lanes
     let even = _mm256_mul_epu32(a, m);
-    let odd = _mm256_mul_epu32(_mm256_srli_epi64::<32>(a), m);
-    let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_srli_epi64::<32>(even), odd);
-    let lo = _mm256_blend_epi32::<0b1010_1010>(even, _mm256_slli_epi64::<32>(odd));
+    let odd = _mm256_mul_epu32(_mm256_shuffle_epi32::<0b10_11_00_01>(a), m);
+    // dword shuffles rather than qword shifts: shifts have one pipe on some
+    // CPUs (AMD Zen), shuffles two
+    let hi = _mm256_blend_epi32::<0b1010_1010>(_mm256_shuffle_epi32::<0b11_11_01_01>(even), odd);
+    let lo = _mm256_blend_epi32::<0b1010_1010>(even, _mm256_shuffle_epi32::<0b10_10_00_00>(odd));
     (hi, lo)
 }
 

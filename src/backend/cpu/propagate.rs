@@ -273,9 +273,16 @@ pub fn propagate_block<const L: usize>(
     model: StateModel,
 ) {
     let bias = model.has_bias();
-    let mut r0 = [[[0.0f32; 3]; 3]; L];
-    for (l, r) in r0.iter_mut().enumerate() {
-        *r = rot_rows([x[IQ][l], x[IQ + 1][l], x[IQ + 2][l], x[IQ + 3][l]]);
+    // R(q0) of every lane, element-major (`r0[i][j][l]`) like the block, so
+    // the lane loop below reads and writes it with whole-register moves
+    let mut r0 = [[[0.0f32; L]; 3]; 3];
+    for l in 0..L {
+        let r = rot_rows([x[IQ][l], x[IQ + 1][l], x[IQ + 2][l], x[IQ + 3][l]]);
+        for i in 0..3 {
+            for j in 0..3 {
+                r0[i][j][l] = r[i][j];
+            }
+        }
     }
     for st in steps {
         let dt = st.dt;
@@ -318,7 +325,18 @@ pub fn propagate_block<const L: usize>(
                 p: [x[IP][l], x[IP + 1][l], x[IP + 2][l]],
                 q: [x[IQ][l], x[IQ + 1][l], x[IQ + 2][l], x[IQ + 3][l]],
             };
-            step_kinematics(&mut k, &mut r0[l], f, w, dt, prm.g);
+            let mut r = [[0.0f32; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    r[i][j] = r0[i][j][l];
+                }
+            }
+            step_kinematics(&mut k, &mut r, f, w, dt, prm.g);
+            for i in 0..3 {
+                for j in 0..3 {
+                    r0[i][j][l] = r[i][j];
+                }
+            }
             for i in 0..3 {
                 x[IV + i][l] = k.v[i];
                 x[IP + i][l] = k.p[i];
@@ -384,7 +402,12 @@ fn propagate_chunk(
         }
         propagate_block(&mut b, (c.start + j) as u32, steps, prm, model);
         for comp in 0..nx {
-            c.x[comp][j..j + m].copy_from_slice(&b[comp][..m]);
+            if m == LANES {
+                // a fixed-length copy: one register store, not a memcpy call
+                c.x[comp][j..j + LANES].copy_from_slice(&b[comp]);
+            } else {
+                c.x[comp][j..j + m].copy_from_slice(&b[comp][..m]);
+            }
         }
         j += m;
     }
