@@ -1,5 +1,5 @@
 // exp(d) for d <= 0 in integer arithmetic only, so the CPU twin
-// (backend::cpu::reduce::exp_nonpositive, kept in sync with this file) gives
+// (backend::cpu::expfix::exp_nonpositive, kept in sync with this file) gives
 // the same bits on every device: WGSL's exp is only accurate to a few ulp and
 // differs between drivers, which moved ~2% of the ancestors at N = 10^6.
 //

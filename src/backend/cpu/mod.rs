@@ -22,11 +22,13 @@
 //! | inject | [`inject`] | likelihood draws of a pinned sub-state (75) |
 //! | mapr | [`mapr`] | MAPR's partial resampling (SPEC, "MAPR notes") |
 //! | estimate | [`estimate`] | tree reductions: sums, max, weighted mean and covariance |
+//! | expfix | [`expfix`] | the integer `exp` of the shifted weights (`shaders/shared/expfix.wgsl`) |
 //! | reduce | [`reduce`] | the GPU reduction kernels' twins (workgroup tree order) |
 //! | scan | [`scan`] | the GPU multi-pass scan's twin |
 //! | trig | [`trig`] | straight-line `atan2` and `asin` (the compass weight's, bit for bit the shader's) |
 
 pub mod estimate;
+pub mod expfix;
 pub mod gather;
 pub mod inject;
 pub mod jitter;

@@ -3,7 +3,7 @@
 //! overflows and nothing is ever NaN.
 //!
 //! Passes: `max = tree_max(logw)` (NaNs skipped), `w_i = exp(logw_i - max)`
-//! (NaN -> 0) with [`exp_nonpositive`], the integer exp of
+//! (NaN -> 0) with [`super::expfix::exp_nonpositive`], the integer exp of
 //! `shaders/shared/expfix.wgsl` (so the shifted weights are the GPU's bit
 //! for bit), `sum = tree_sum(w)`, `w_i /= sum`, and the log-weights are
 //! rewritten as the logs of the normalised weights, `logw_i -= max + ln(sum)`
@@ -14,7 +14,7 @@
 //! shader's, about 1.5 ulp from the exact one).
 
 use super::estimate::{tree_max, tree_sum};
-use super::reduce::exp_nonpositive;
+use super::expfix::exp_shifted;
 use super::{for_each_item, map_items, CHUNK};
 use crate::filter::resampling::{LogWeightSummary, WeightError};
 use crate::rng::ln_positive;
@@ -61,15 +61,8 @@ pub fn normalize(
     }
     for_each_item(
         w.chunks_mut(CHUNK).zip(logw.chunks(CHUNK)).collect(),
-        |(wc, lc)| {
-            for (x, &l) in wc.iter_mut().zip(lc) {
-                *x = if l.is_nan() {
-                    0.0
-                } else {
-                    exp_nonpositive(l - max)
-                };
-            }
-        },
+        // a NaN log-weight gives weight 0 (exp_nonpositive(NaN) = 0)
+        |(wc, lc)| exp_shifted(lc, max, wc),
     );
     // sum >= 1: the maximum contributes exp(0)
     let sum = tree_sum(w);

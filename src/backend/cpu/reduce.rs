@@ -20,6 +20,8 @@
 
 use rayon::prelude::*;
 
+pub use super::expfix::{exp_nonpositive, EXP_FLOOR};
+
 /// Elements per reduction block (the shader's workgroup size `WG`).
 pub const REDUCE_BLOCK: usize = 256;
 /// Particles one moments thread sums before the tree (`MOMENT_PER_THREAD`).
@@ -30,65 +32,6 @@ pub const MOMENT_BLOCK: usize = REDUCE_BLOCK * MOMENT_PER_THREAD;
 pub const LOWEST: f32 = f32::MIN;
 /// The mark of an infinite log-weight: the largest finite f32.
 pub const HIGHEST: f32 = f32::MAX;
-/// [`exp_nonpositive`] gives 0 at and below this argument.
-pub const EXP_FLOOR: f32 = -104.0;
-
-const EXPFIX_LOG2E_31: u32 = 3_098_164_009; // round(log2(e) 2^31)
-const EXPFIX_LN2_32: u32 = 2_977_044_472; // round(ln(2) 2^32)
-const EXPFIX_SIXTH_32: u32 = 715_827_883; // round(2^32 / 6)
-
-/// `T[j] = round(2^(31 - j / 64))`, the table of `shaders/shared/expfix.wgsl`.
-pub const EXPFIX_TABLE: [u32; 64] = [
-    2147483648, 2124350982, 2101467502, 2078830522, 2056437387, 2034285470, 2012372174, 1990694927,
-    1969251188, 1948038440, 1927054196, 1906295993, 1885761398, 1865448001, 1845353420, 1825475297,
-    1805811301, 1786359126, 1767116489, 1748081133, 1729250827, 1710623359, 1692196547, 1673968228,
-    1655936265, 1638098541, 1620452965, 1602997467, 1585730000, 1568648537, 1551751076, 1535035634,
-    1518500250, 1502142985, 1485961921, 1469955159, 1454120821, 1438457051, 1422962010, 1407633882,
-    1392470869, 1377471191, 1362633090, 1347954824, 1333434672, 1319070932, 1304861917, 1290805962,
-    1276901417, 1263146652, 1249540052, 1236080024, 1222764986, 1209593378, 1196563654, 1183674286,
-    1170923762, 1158310587, 1145833280, 1133490379, 1121280436, 1109202018, 1097253708, 1085434106,
-];
-
-#[inline(always)]
-fn mulhi(a: u32, b: u32) -> u32 {
-    crate::rng::mulhi(a, b)
-}
-
-/// `exp(d)` for `d <= 0` in integer arithmetic only, the twin of
-/// `shaders/shared/expfix.wgsl` (kept in sync with it), so the CPU and every
-/// GPU give the same bits (WGSL's `exp` is accurate only to a few ulp and
-/// varies between drivers). With `D = trunc(-d 2^24)` and
-/// `P = D round(log2(e) 2^31)` (64 bits), `-d log2(e) = k + x`,
-/// `2^-x = T[x >> 25] (1 - a + a^2/2 - a^3/6)` on the last 25 bits of `x`,
-/// and the result `2^-x 2^-k` is rounded to 24 bits. About 1.5 ulp from the
-/// exact `exp`; 0 below 2^-126 (`d < -87.3`) and for `d <= -104` or NaN;
-/// positive `d` count as 0 (result 1).
-#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN must take the zero branch
-pub fn exp_nonpositive(d: f32) -> f32 {
-    if !(d > EXP_FLOOR) {
-        return 0.0;
-    }
-    let big = ((-d).max(0.0) * 16_777_216.0) as u32;
-    let hi = mulhi(big, EXPFIX_LOG2E_31);
-    let lo = big.wrapping_mul(EXPFIX_LOG2E_31);
-    let k = hi >> 23;
-    if k >= 126 {
-        return 0.0;
-    }
-    let frac = ((hi & 0x7F_FFFF) << 8) | (lo >> 24);
-    let xl = frac & 0x1FF_FFFF;
-    let a38 = mulhi(xl << 7, EXPFIX_LN2_32);
-    let sq = mulhi(a38, a38);
-    let cube = mulhi(sq, a38);
-    let p = 0x8000_0000u32 - (a38 >> 7) + (sq >> 14) - mulhi(cube >> 19, EXPFIX_SIXTH_32);
-    let t31 = mulhi(EXPFIX_TABLE[(frac >> 25) as usize], p) << 1;
-    let r = (t31 + 64) >> 7;
-    if r >= 0x100_0000 {
-        return f32::from_bits((127 - k) << 23);
-    }
-    f32::from_bits(((126 - k) << 23) | (r & 0x7F_FFFF))
-}
-
 /// Below this many blocks a pass runs on one thread (rayon's overhead would
 /// dominate).
 const PAR_MIN_BLOCKS: usize = 16;
@@ -529,51 +472,6 @@ mod tests {
             segmented_max(&[f32::NEG_INFINITY, f32::NAN], 2, 1),
             vec![LOWEST]
         );
-    }
-
-    #[test]
-    fn integer_exp_is_within_two_ulp_and_monotone() {
-        assert_eq!(exp_nonpositive(0.0), 1.0);
-        assert_eq!(exp_nonpositive(-0.0), 1.0);
-        assert_eq!(exp_nonpositive(f32::NAN), 0.0);
-        assert_eq!(exp_nonpositive(-104.0), 0.0);
-        assert_eq!(exp_nonpositive(f32::NEG_INFINITY), 0.0);
-        for (j, &t) in EXPFIX_TABLE.iter().enumerate() {
-            assert_eq!(
-                f64::from(t),
-                (2f64.powf(31.0 - j as f64 / 64.0)).round(),
-                "T[{j}]"
-            );
-        }
-        let mut worst = 0u32;
-        let mut prev = 1.0f32;
-        // Every f32 in [-87, 0] with a stride of 97 ulps, in decreasing order.
-        let mut bits = 0u32;
-        while f32::from_bits(bits | 0x8000_0000) >= -87.0 {
-            let d = -f32::from_bits(bits);
-            let got = exp_nonpositive(d);
-            let want = (f64::from(d)).exp() as f32;
-            worst = worst.max(got.to_bits().abs_diff(want.to_bits()));
-            assert!(got <= prev, "not monotone at {d}");
-            prev = got;
-            bits += 97;
-        }
-        assert!(worst <= 2, "{worst} ulp from exp");
-    }
-
-    #[test]
-    fn the_wgsl_twin_has_the_same_table() {
-        let wgsl = include_str!("../../../shaders/shared/expfix.wgsl");
-        let start = wgsl.find("array<u32, 64>(").expect("table") + 15;
-        let body = &wgsl[start..start + wgsl[start..].find(')').expect("end")];
-        let values: Vec<u32> = body
-            .split(',')
-            .filter_map(|v| v.trim().trim_end_matches('u').parse().ok())
-            .collect();
-        assert_eq!(values, EXPFIX_TABLE.to_vec());
-        for c in ["3098164009u", "2977044472u", "715827883u", "-104.0"] {
-            assert!(wgsl.contains(c), "{c} in expfix.wgsl");
-        }
     }
 
     #[test]
