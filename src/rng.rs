@@ -275,6 +275,15 @@ pub fn philox4x32_10_lanes<const L: usize>(ctr: [[u32; L]; 4], key: [u32; 2]) ->
         let out = unsafe { avx2::philox8(&c8, key) };
         return std::array::from_fn(|w| std::array::from_fn(|l| out[w][l]));
     }
+    philox4x32_10_lanes_generic(ctr, key)
+}
+
+/// The portable rounds of [`philox4x32_10_lanes`]. Not inlined: inlined,
+/// the compiler hoists this fallback's first-round products out of the
+/// callers' loops (they depend only on the counters) and computes them for
+/// every block even where the AVX2 rounds are the ones that run.
+#[inline(never)]
+fn philox4x32_10_lanes_generic<const L: usize>(ctr: [[u32; L]; 4], key: [u32; 2]) -> [[u32; L]; 4] {
     let mut c = ctr;
     let mut k = key;
     for round in 0..PHILOX_ROUNDS {

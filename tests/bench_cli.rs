@@ -67,7 +67,15 @@ fn positive(rec: &Value, key: &str) -> f64 {
     v
 }
 
-const STAGES: [&str; 5] = ["propagate", "weight", "weight_mix", "resample", "sir_step"];
+// the CPU path has every stage, `noise` (its RNG share) included
+const STAGES: [&str; 6] = [
+    "propagate",
+    "weight",
+    "weight_mix",
+    "resample",
+    "sir_step",
+    "noise",
+];
 
 #[test]
 fn cpu_run_writes_complete_json() {
@@ -201,4 +209,6 @@ fn gpu_run_records_the_adapter() {
         );
     }
     assert_eq!(r["step_ns"].is_null(), r["weight_mix_ns"].is_null());
+    // the RNG share is a CPU figure
+    assert!(r["noise_ns"].is_null(), "{}", r["noise_ns"]);
 }

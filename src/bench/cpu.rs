@@ -16,7 +16,7 @@ use super::{Stage, StageRunner};
 use crate::backend::cpu::estimate::ess;
 use crate::backend::cpu::gather::gather;
 use crate::backend::cpu::normalize::normalize;
-use crate::backend::cpu::propagate::propagate;
+use crate::backend::cpu::propagate::{imu_noise_sum, propagate};
 use crate::backend::cpu::resample::{resample, ResampleParams, ResampleScratch};
 use crate::backend::cpu::store::{Particles, StateModel};
 use crate::backend::cpu::weight::weight;
@@ -145,6 +145,10 @@ impl CpuBench {
             Stage::Resample => {
                 self.logw.copy_from_slice(&self.logw0);
                 self.tail(false)?;
+            }
+            Stage::Noise => {
+                self.step = self.step.wrapping_add(1);
+                std::hint::black_box(imu_noise_sum(self.n, self.step, &self.inp.prm.key));
             }
             Stage::SirStep => {
                 self.propagate_batch(1, true)?;

@@ -234,6 +234,10 @@ impl<'a> GpuBench<'a> {
                 self.pop.set_step(self.ctx, self.step)?;
                 self.record_tail(&mut rec)?;
             }
+            Stage::Noise => return Err(Error::Other(
+                "GPU: the noise stage is a CPU figure (the GPU draws inside its propagate kernel)"
+                    .into(),
+            )),
         }
         self.ctx.submit(rec)
     }
@@ -248,6 +252,8 @@ impl StageRunner for GpuBench<'_> {
         match stage {
             Stage::Propagate | Stage::Resample => true,
             Stage::Weight | Stage::WeightMix | Stage::SirStep => self.has_weight,
+            // the CPU path's RNG share; the GPU's is inside its propagate kernel
+            Stage::Noise => false,
         }
     }
 

@@ -203,6 +203,7 @@ pub fn time_runner(
             Stage::WeightMix => put(t, &mut rec.weight_mix_ns, &mut rec.weight_mix_ns_min),
             Stage::Resample => put(t, &mut rec.resample_ns, &mut rec.resample_ns_min),
             Stage::SirStep => put(t, &mut rec.sir_step_ns, &mut rec.sir_step_ns_min),
+            Stage::Noise => put(t, &mut rec.noise_ns, &mut rec.noise_ns_min),
         };
         if let Some(i) = iters {
             rec.iters.insert(stage.name().to_string(), i);

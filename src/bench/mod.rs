@@ -13,6 +13,7 @@
 //! | `weight_mix` | the seed mission's submerged update mix, 7 DVL + 20 compass (26) + 1 depth (31) updates (their rates in Hz) | particle and update |
 //! | `resample` | the update tail: the log-weights put in place (a copy of stored ones, standing for the weight stage's output), normalise (max, exp, sum, N_eff), inclusive scan, systematic resampling (73), gather into the other store, log-weights reset | particle and update |
 //! | `sir_step` | one whole step as the numpy baseline times it: propagate one IMU step, one DVL weight, the resample tail | particle and step |
+//! | `noise` | the random draws alone of one propagation step ([`crate::backend::cpu::propagate::imu_noise_sum`]: two Philox4x32-10 blocks and three Box-Muller pairs per particle), the share of `propagate` and `sir_step` the counter-based RNG costs; CPU only | particle and step |
 //!
 //! and one derived figure, `step_ns`, the whole bootstrap filter per IMU step
 //! at the seed mission's rates ([`MissionRates`]), resampling after every
@@ -68,16 +69,19 @@ pub enum Stage {
     Resample,
     /// Propagate one IMU step, one DVL weight, the resample tail.
     SirStep,
+    /// The random draws of one propagation step alone (CPU only).
+    Noise,
 }
 
 impl Stage {
     /// Every stage, in the order they are run and printed.
-    pub const ALL: [Stage; 5] = [
+    pub const ALL: [Stage; 6] = [
         Stage::Propagate,
         Stage::Weight,
         Stage::WeightMix,
         Stage::Resample,
         Stage::SirStep,
+        Stage::Noise,
     ];
 
     /// The stage's name (the JSON key without `_ns`).
@@ -88,6 +92,7 @@ impl Stage {
             Stage::WeightMix => "weight_mix",
             Stage::Resample => "resample",
             Stage::SirStep => "sir_step",
+            Stage::Noise => "noise",
         }
     }
 }

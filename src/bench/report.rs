@@ -78,6 +78,11 @@ pub struct BenchRecord {
     pub sir_step_ns: Option<f64>,
     /// The same, fastest repeat.
     pub sir_step_ns_min: Option<f64>,
+    /// The random draws of one propagation step alone, per particle
+    /// (median; CPU only, `None` on the GPU).
+    pub noise_ns: Option<f64>,
+    /// The same, fastest repeat.
+    pub noise_ns_min: Option<f64>,
     /// Iterations per timed repeat, by stage.
     pub iters: BTreeMap<String, u64>,
     /// Why this record has no figures (setup or run failed).
@@ -105,6 +110,8 @@ impl BenchRecord {
             step_ns_min: None,
             sir_step_ns: None,
             sir_step_ns_min: None,
+            noise_ns: None,
+            noise_ns_min: None,
             iters: BTreeMap::new(),
             error: None,
         }
@@ -259,7 +266,7 @@ impl BenchReport {
         }
         let _ = writeln!(
             s,
-            "{:<7} {:>4} {:>9} {:>10} {:>9} {:>10} {:>9} {:>9} {:>9}",
+            "{:<7} {:>4} {:>9} {:>10} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9}",
             "backend",
             "thr",
             "N",
@@ -268,7 +275,8 @@ impl BenchReport {
             "weight_mix",
             "resample",
             "step",
-            "sir_step"
+            "sir_step",
+            "noise"
         );
         for r in &self.records {
             let thr = r.threads.map_or("-".to_string(), |t| t.to_string());
@@ -278,7 +286,7 @@ impl BenchReport {
             }
             let _ = writeln!(
                 s,
-                "{:<7} {thr:>4} {:>9} {:>10} {:>9} {:>10} {:>9} {:>9} {:>9}",
+                "{:<7} {thr:>4} {:>9} {:>10} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9}",
                 r.backend,
                 r.n,
                 f(r.propagate_ns),
@@ -286,7 +294,8 @@ impl BenchReport {
                 f(r.weight_mix_ns),
                 f(r.resample_ns),
                 f(r.step_ns),
-                f(r.sir_step_ns)
+                f(r.sir_step_ns),
+                f(r.noise_ns)
             );
         }
         s

@@ -262,6 +262,67 @@ fn add_walk<const L: usize>(
     }
 }
 
+/// The six IMU noise normals of particles `first..first + L` for filter
+/// step `step`: `na` = stream `PROPAGATE_A`'s two Box-Muller pairs (accel
+/// x, y, z, gyro x), `nb[0..2]` = one pair of `PROPAGATE_B` (gyro y, z).
+#[inline(always)]
+fn imu_normals<const L: usize>(
+    key: &RngKey,
+    first: u32,
+    step: u32,
+) -> ([[f32; L]; 4], [[f32; L]; 4]) {
+    (
+        key.normals4_lanes::<L, 2>(first, step, streams::PROPAGATE_A),
+        // only two normals of this stream are used: one Box-Muller pair
+        key.normals4_lanes::<L, 1>(first, step, streams::PROPAGATE_B),
+    )
+}
+
+#[inline(always)]
+fn imu_noise_sum_body(start: usize, len: usize, step: u32, key: &RngKey) -> f32 {
+    let mut acc = [0.0f32; LANES];
+    let mut j = 0;
+    while j < len {
+        let (na, nb) = imu_normals::<LANES>(key, (start + j) as u32, step);
+        // a last, partial block draws for all lanes (as propagate's does)
+        // and sums only the particles that exist
+        for l in 0..LANES.min(len - j) {
+            acc[l] += na[0][l] + na[1][l] + na[2][l] + na[3][l] + nb[0][l] + nb[1][l];
+        }
+        j += LANES;
+    }
+    acc.iter().sum()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn imu_noise_sum_avx2(start: usize, len: usize, step: u32, key: &RngKey) -> f32 {
+    imu_noise_sum_body(start, len, step, key)
+}
+
+/// The random draws alone of one [`propagate`] step of `n` particles of the
+/// 10-state model with noise: every particle's two Philox4x32-10 blocks and
+/// three Box-Muller pairs, exactly as the propagation draws them (same
+/// blocks of [`LANES`], same chunks and threads), summed so that nothing is
+/// left out. For timing the share of the step the counter-based RNG costs
+/// (`auvnav bench`'s `noise` stage); the sum itself means nothing.
+pub fn imu_noise_sum(n: usize, step: u32, key: &RngKey) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = std::arch::is_x86_feature_detected!("avx2");
+    let starts: Vec<usize> = (0..n).step_by(CHUNK).collect();
+    super::map_items(starts, |start| {
+        let len = CHUNK.min(n - start);
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            // SAFETY: the CPU has AVX2 (checked above).
+            return unsafe { imu_noise_sum_avx2(start, len, step, key) };
+        }
+        imu_noise_sum_body(start, len, step, key)
+    })
+    .into_iter()
+    .sum()
+}
+
 /// `L` particles `first..first + L` through the whole batch, lane by lane
 /// in the scalar order of the module docs (each lane is one GPU thread).
 #[inline(always)]
@@ -290,13 +351,7 @@ pub fn propagate_block<const L: usize>(
             continue;
         }
         let (na, nb) = if prm.noise {
-            (
-                prm.key
-                    .normals4_lanes::<L, 2>(first, st.step, streams::PROPAGATE_A),
-                // only two normals of this stream are used: one Box-Muller pair
-                prm.key
-                    .normals4_lanes::<L, 1>(first, st.step, streams::PROPAGATE_B),
-            )
+            imu_normals::<L>(&prm.key, first, st.step)
         } else {
             ([[0.0; L]; 4], [[0.0; L]; 4])
         };
@@ -447,4 +502,31 @@ pub fn propagate(p: &mut Particles, steps: &[ImuStep], prm: &PropagateParams) {
         }
         propagate_chunk(&mut c, steps, prm, model);
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_noise_sum_adds_each_particles_six_imu_normals_once() {
+        // two chunks, the second ending in a partial block of eight
+        let n = CHUNK + 1003;
+        let key = RngKey {
+            seed: 77,
+            filter: 2,
+        };
+        let step = 12;
+        let mut want = 0.0f64;
+        for i in 0..n as u32 {
+            let a = key.normals4(i, step, streams::PROPAGATE_A);
+            let b = key.normals4(i, step, streams::PROPAGATE_B);
+            want += a.iter().chain(&b[..2]).map(|&z| f64::from(z)).sum::<f64>();
+        }
+        let got = f64::from(imu_noise_sum(n, step, &key));
+        // f32 sums of ~30 000 normals of |z| < 6: rounding well below 0.05;
+        // one particle more or less moves the sum by one N(0, 6) draw
+        // (the five padding lanes of the last block would add 3.1 here)
+        assert!((got - want).abs() < 0.05, "{got} vs {want}");
+    }
 }
