@@ -22,5 +22,7 @@ for t in (1, 2):
     rec = [r for r in json.load(open(f"{d}/bench-{t}t.json"))["records"]
            if r["backend"] == "cpu" and r["n"] == 1000000][0]
     print(f"N=1e6, {t} thread(s): auvnav sir_step {rec['sir_step_ns']:.1f} ns, "
-          f"numpy {np_ns:.1f} ns per particle-step: {np_ns / rec['sir_step_ns']:.1f}x")
+          f"numpy {np_ns:.1f} ns per particle-step: {np_ns / rec['sir_step_ns']:.1f}x; "
+          f"of the step, the propagation's random draws alone (noise) "
+          f"{rec['noise_ns']:.1f} ns; SPEC's 30x would be {np_ns / 30:.1f} ns")
 PY
