@@ -323,6 +323,22 @@ pub fn imu_noise_sum(n: usize, step: u32, key: &RngKey) -> f32 {
     .sum()
 }
 
+/// Lane `l` of element-major 3x3 matrices (`m[i][j][l]`).
+#[inline(always)]
+fn lane_of<const L: usize>(m: &[[[f32; L]; 3]; 3], l: usize) -> [[f32; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| m[i][j][l]))
+}
+
+/// Writes `r` into lane `l` of element-major 3x3 matrices.
+#[inline(always)]
+fn put_lane<const L: usize>(m: &mut [[[f32; L]; 3]; 3], l: usize, r: &[[f32; 3]; 3]) {
+    for i in 0..3 {
+        for j in 0..3 {
+            m[i][j][l] = r[i][j];
+        }
+    }
+}
+
 /// `L` particles `first..first + L` through the whole batch, lane by lane
 /// in the scalar order of the module docs (each lane is one GPU thread).
 #[inline(always)]
@@ -339,11 +355,7 @@ pub fn propagate_block<const L: usize>(
     let mut r0 = [[[0.0f32; L]; 3]; 3];
     for l in 0..L {
         let r = rot_rows([x[IQ][l], x[IQ + 1][l], x[IQ + 2][l], x[IQ + 3][l]]);
-        for i in 0..3 {
-            for j in 0..3 {
-                r0[i][j][l] = r[i][j];
-            }
-        }
+        put_lane(&mut r0, l, &r);
     }
     for st in steps {
         let dt = st.dt;
@@ -380,18 +392,9 @@ pub fn propagate_block<const L: usize>(
                 p: [x[IP][l], x[IP + 1][l], x[IP + 2][l]],
                 q: [x[IQ][l], x[IQ + 1][l], x[IQ + 2][l], x[IQ + 3][l]],
             };
-            let mut r = [[0.0f32; 3]; 3];
-            for i in 0..3 {
-                for j in 0..3 {
-                    r[i][j] = r0[i][j][l];
-                }
-            }
+            let mut r = lane_of(&r0, l);
             step_kinematics(&mut k, &mut r, f, w, dt, prm.g);
-            for i in 0..3 {
-                for j in 0..3 {
-                    r0[i][j][l] = r[i][j];
-                }
-            }
+            put_lane(&mut r0, l, &r);
             for i in 0..3 {
                 x[IV + i][l] = k.v[i];
                 x[IP + i][l] = k.p[i];
