@@ -25,11 +25,11 @@
 //! Distinct counters under one key always give distinct outputs, since
 //! Philox is a bijection of the counter for a fixed key.
 
-/// Philox4x32 round multiplier for words 0/1 (Random123 `PHILOX_M4x32_0`).
 #[cfg(target_arch = "x86_64")]
 #[path = "rng_avx2.rs"]
 mod avx2;
 
+/// Philox4x32 round multiplier for words 0/1 (Random123 `PHILOX_M4x32_0`).
 pub const PHILOX_M0: u32 = 0xD251_1F53;
 /// Philox4x32 round multiplier for words 2/3 (Random123 `PHILOX_M4x32_1`).
 pub const PHILOX_M1: u32 = 0xCD9E_8D57;
