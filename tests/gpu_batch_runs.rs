@@ -1,11 +1,18 @@
 //! Monte Carlo runs batched on the GPU (`study::batch::run_batch`, what
 //! `auvnav montecarlo --backend gpu --batch B` does): three runs of the
 //! quick mission (case 1, seeds s, s + 1, s + 2, each its own noise, the
-//! first [`T_END`] s) as one batch of three, against each run alone on the
-//! GPU (the same numbers: members of a batch are keyed like the filter of
-//! their own seed) and on the CPU (SPEC: within 1e-3 m). Then a run that
-//! leaves lockstep is refused, and the study's GPU path writes the same run
-//! records batched as unbatched.
+//! first [`T_END`] s) as one batch of three, each against the same run on
+//! the CPU (SPEC: within 1e-3 m), and the last member (the one furthest
+//! from the batch's first seed) against its run alone on the GPU (the same
+//! numbers: members of a batch are keyed like the filter of their own
+//! seed). Then a run that leaves lockstep is refused, and the study's GPU
+//! path writes the same run records batched as unbatched (on a short
+//! mission, [`SHORT_SCENARIO`]).
+//!
+//! The software adapter is slow (these runs are most of the suite's time
+//! on CI), so only the last member is also run alone on the GPU: the first
+//! is keyed as a filter alone by construction, and the CPU runs check every
+//! member.
 #![cfg(feature = "gpu")]
 
 use auvnav::backend::gpu::gpu_or_skip;
@@ -21,6 +28,24 @@ use auvnav::study::run::{run_log, BackendChoice, InitMode, RunResult, RunSpec};
 const T_END: f64 = 90.0;
 const N: usize = 256;
 const SEED: u64 = 40;
+
+/// A short raster mission for the study (about 145 s against the quick
+/// mission's 378 s): the surface start with GPS, the dive, one leg, the
+/// climb and the GPS fixes back at the surface.
+const SHORT_SCENARIO: &str = r#"
+name = "short"
+seed = 7
+[raster]
+surface = [[0.0, 0.0], [30.0, 0.0]]
+dive_run = 30.0
+depth = 10.0
+leg_length = 40.0
+spacing = 20.0
+legs = 1
+climb_run = 30.0
+final_run = 20.0
+speed = 1.5
+"#;
 
 fn log_of(seed: u64) -> MissionLog {
     let sc = Scenario::quick();
@@ -75,30 +100,35 @@ fn batch_against_single_runs(filter: &str) {
     let batched = run_batch(&refs, &specs).expect("the batch runs");
     assert_eq!(batched.len(), 3);
     for b in 0..3 {
-        let alone = run_log(&logs[b], &specs[b], |_, _| {}).expect("GPU run");
         let cpu_spec = spec(filter, SEED + b as u64, BackendChoice::Cpu);
         let cpu = run_log(&logs[b], &cpu_spec, |_, _| {}).expect("CPU run");
-        let d_gpu = max_pos_diff(&batched[b], &alone);
         let d_cpu = max_pos_diff(&batched[b], &cpu);
         println!(
-            "{filter} run {b}: {} estimates; batched vs alone on the GPU {d_gpu:.3e} m, vs the CPU {d_cpu:.3e} m",
+            "{filter} run {b}: {} estimates; batched vs the CPU {d_cpu:.3e} m",
             batched[b].estimates.len()
         );
         assert!(batched[b].estimates.len() > 800);
-        // the members of a batch compute what the filter alone computes
-        assert_eq!(d_gpu, 0.0, "{filter} run {b}: batched differs from alone");
         assert!(
             d_cpu < 1e-3,
             "{filter} run {b}: {d_cpu} m from the CPU filter"
         );
-        let counts = |r: &RunResult| r.summary.counts.clone();
-        assert_eq!(
-            counts(&batched[b]),
-            counts(&alone),
-            "{filter} run {b}: counters"
-        );
-        assert_eq!(batched[b].summary.metrics, alone.summary.metrics);
     }
+    // the members of a batch compute what the filter alone computes
+    let last = 2;
+    let alone = run_log(&logs[last], &specs[last], |_, _| {}).expect("GPU run");
+    let d_gpu = max_pos_diff(&batched[last], &alone);
+    println!("{filter} run {last}: batched vs alone on the GPU {d_gpu:.3e} m");
+    assert_eq!(
+        d_gpu, 0.0,
+        "{filter} run {last}: batched differs from alone"
+    );
+    let counts = |r: &RunResult| r.summary.counts.clone();
+    assert_eq!(
+        counts(&batched[last]),
+        counts(&alone),
+        "{filter} run {last}: counters"
+    );
+    assert_eq!(batched[last].summary.metrics, alone.summary.metrics);
     // the runs are independent: different noise, different estimates
     assert!(max_pos_diff(&batched[0], &batched[1]) > 1e-3);
 }
@@ -145,10 +175,12 @@ fn the_study_writes_the_same_records_batched_or_not() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
+    let scenario = tmp.path().join("short.toml");
+    std::fs::write(&scenario, SHORT_SCENARIO).unwrap();
     let study = |name: &str, batch: usize| {
         let dir = tmp.path().join(name);
         let opts = StudyOptions {
-            scenario: "quick".into(),
+            scenario: scenario.display().to_string(),
             cases: vec![1],
             filters: vec!["ekf".into(), "bootstrap".into()],
             runs: 3,

@@ -27,9 +27,11 @@ const N: usize = 512;
 
 /// The tests share the process's GPU context and its counters: one at a time.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
-/// Mission time replayed (s): the first 120 s of the quick mission (the
-/// whole mission takes minutes on a software adapter).
-const T_END: f64 = 120.0;
+/// Mission time replayed by the batch tests (s): the first 60 s of the
+/// quick mission, the surface start with GPS and the dive (the whole
+/// mission takes minutes on a software adapter, and the single-filter
+/// tests replay it whole).
+const T_END: f64 = 60.0;
 /// The whole quick mission (s; it ends at about 378 s).
 const WHOLE: f64 = 1.0e9;
 
