@@ -19,7 +19,7 @@
 
 use nalgebra::{DMatrix, Vector3};
 
-use super::store::{Particles, State, IP, IQ, IV};
+use super::store::{ChunkMut, Particles, State, IP, IQ, IV};
 use super::{for_each_item, RngKey, CHUNK};
 use crate::attitude::quat_from_rotvec;
 use crate::backend::cpu::estimate::error_vector;
@@ -124,7 +124,7 @@ pub fn jitter_normals(particle: u32, step: u32, key: &RngKey, n_err: usize) -> [
 
 /// [`jitter_normals`] of the [`LANES`] particles `particles` (`eps[l]` is
 /// lane `l`'s), vectorised over the lanes.
-#[inline]
+#[inline(always)]
 pub fn jitter_normals_block(
     particles: [u32; LANES],
     step: u32,
@@ -159,20 +159,31 @@ pub fn jitter_particle(s: &mut State, particle: u32, step: u32, key: &RngKey, k:
 /// normals `eps` (see the module docs).
 #[inline]
 pub fn apply_kernel(s: &mut State, eps: &[f32; 16], k: &Kernel) {
-    let mut e = [0.0f32; 15];
+    apply_kernel_columns(s, eps, k, &k.columns());
+}
+
+impl Kernel {
+    /// `L` by columns, each padded to 16 rows: `cols[b][a] = l[a * 15 + b]`
+    /// (zero for `a >= 15`).
+    pub fn columns(&self) -> [[f32; 16]; 15] {
+        std::array::from_fn(|b| {
+            std::array::from_fn(|a| if a < 15 { self.l[a * 15 + b] } else { 0.0 })
+        })
+    }
+}
+
+/// [`apply_kernel`] with the kernel's [`Kernel::columns`] computed once by
+/// the caller (per chunk, not per particle).
+#[inline(always)]
+pub fn apply_kernel_columns(s: &mut State, eps: &[f32; 16], k: &Kernel, cols: &[[f32; 16]; 15]) {
+    let mut e = [0.0f32; 16];
     if k.shrink > 0.0 {
         let d = error_vector(s, &k.mean, k.n_err);
         for a in 0..k.n_err {
             e[a] = -k.shrink * d[a];
         }
     }
-    for a in 0..k.n_err {
-        let mut acc = e[a];
-        for b in 0..=a {
-            acc += k.l[a * 15 + b] * eps[b];
-        }
-        e[a] = acc;
-    }
+    add_lower_product(&mut e, cols, eps, k.n_err);
     for c in 0..3 {
         s[IV + c] += e[c];
         s[IP + c] += e[3 + c];
@@ -190,28 +201,156 @@ pub fn apply_kernel(s: &mut State, eps: &[f32; 16], k: &Kernel) {
     }
 }
 
+/// `e[a] += L[a][0] eps[0] + .. + L[a][a] eps[a]` for rows `a < n_err`, the
+/// terms added one at a time in column order `b = 0, 1, ..` as the shader's
+/// row loop adds them (so the same sums, bit for bit), but a column at a
+/// time over all sixteen rows, which the compiler vectorises; a row takes
+/// column `b`'s term only when `b <= a < n_err` (a select, not an added
+/// zero, which could turn a -0 into +0).
+#[inline(always)]
+fn add_lower_product(e: &mut [f32; 16], cols: &[[f32; 16]; 15], eps: &[f32; 16], n_err: usize) {
+    for (b, col) in cols.iter().enumerate().take(n_err.min(15)) {
+        let eb = eps[b];
+        for a in 0..16 {
+            let t = e[a] + col[a] * eb;
+            e[a] = if a >= b && a < n_err { t } else { e[a] };
+        }
+    }
+}
+
 /// Stage `jitter`: apply the kernel to every particle whose `mask` entry is
 /// non-zero (all particles when `mask` is `None`), for filter step `step`.
 /// The normals are drawn [`LANES`] particles at a time (a block with no
 /// selected particle draws none); each particle's values are those of
-/// [`jitter_particle`].
+/// [`jitter_particle`]. On x86-64 with AVX2 the chunks run compiled for it
+/// (the same operations, so the same bits).
 pub fn jitter(p: &mut Particles, mask: Option<&[u8]>, k: &Kernel, key: &RngKey, step: u32) {
-    let picked = |i: usize| mask.is_none_or(|m| m[i] != 0);
+    let cols = k.columns();
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = std::arch::is_x86_feature_detected!("avx2");
     for_each_item(p.chunks_mut(CHUNK), |mut c| {
-        let mut j = 0;
-        while j < c.len {
-            let m = LANES.min(c.len - j);
-            if (0..m).any(|l| picked(c.start + j + l)) {
-                let eps = jitter_normals_block(lane_ids(c.start + j), step, key, k.n_err);
-                for (l, e) in eps.iter().enumerate().take(m) {
-                    if picked(c.start + j + l) {
-                        let mut s = c.load(j + l);
-                        apply_kernel(&mut s, e, k);
-                        c.store(j + l, &s);
-                    }
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            // SAFETY: the CPU has AVX2 (checked above).
+            unsafe { jitter_chunk_avx2(&mut c, mask, k, &cols, key, step) };
+            return;
+        }
+        jitter_chunk(&mut c, mask, k, &cols, key, step);
+    });
+}
+
+/// One chunk of [`jitter`], in blocks of [`LANES`].
+#[inline(always)]
+fn jitter_chunk(
+    c: &mut ChunkMut<'_>,
+    mask: Option<&[u8]>,
+    k: &Kernel,
+    cols: &[[f32; 16]; 15],
+    key: &RngKey,
+    step: u32,
+) {
+    let picked = |i: usize| mask.is_none_or(|m| m[i] != 0);
+    let mut j = 0;
+    while j < c.len {
+        let m = LANES.min(c.len - j);
+        if (0..m).any(|l| picked(c.start + j + l)) {
+            let eps = jitter_normals_block(lane_ids(c.start + j), step, key, k.n_err);
+            for (l, e) in eps.iter().enumerate().take(m) {
+                if picked(c.start + j + l) {
+                    let mut s = c.load(j + l);
+                    apply_kernel_columns(&mut s, e, k, cols);
+                    c.store(j + l, &s);
                 }
             }
-            j += m;
         }
-    });
+        j += m;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+/// [`jitter_chunk`] compiled for AVX2 (Rust never fuses a multiply and an
+/// add, so the bits are those of the baseline build).
+unsafe fn jitter_chunk_avx2(
+    c: &mut ChunkMut<'_>,
+    mask: Option<&[u8]>,
+    k: &Kernel,
+    cols: &[[f32; 16]; 15],
+    key: &RngKey,
+    step: u32,
+) {
+    jitter_chunk(c, mask, k, cols, key, step)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{add_lower_product, Kernel};
+
+    /// The row loop of `shaders/shared/moves.wgsl`: `acc = e[a]`, then
+    /// `acc += L[a][b] eps[b]` for `b = 0..=a`.
+    fn rows(e: &[f32; 16], k: &Kernel, eps: &[f32; 16]) -> [f32; 16] {
+        let mut out = *e;
+        for a in 0..k.n_err {
+            let mut acc = e[a];
+            for b in 0..=a {
+                acc += k.l[a * 15 + b] * eps[b];
+            }
+            out[a] = acc;
+        }
+        out
+    }
+
+    /// Column by column over all rows gives the shader's row sums bit for
+    /// bit, signed zeros included (a row never takes a term right of its
+    /// diagonal, and rows past `n_err` are untouched).
+    #[test]
+    fn the_column_product_is_the_row_loop_bit_for_bit() {
+        let mut x = 0x2545_f491u32;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            (x >> 8) as f32 / (1u32 << 24) as f32 * 2.0 - 1.0
+        };
+        for trial in 0..400 {
+            let n_err = if trial % 2 == 0 { 9 } else { 15 };
+            let mut l = [0.0f32; 225];
+            for a in 0..n_err {
+                for b in 0..=a {
+                    // some exact zeros inside the triangle, as a diagonal
+                    // kernel or a collapsed covariance gives
+                    l[a * 15 + b] = if (a + b + trial) % 5 == 0 {
+                        0.0
+                    } else {
+                        next()
+                    };
+                }
+            }
+            let mut eps: [f32; 16] = std::array::from_fn(|_| 3.0 * next());
+            if trial % 7 == 3 {
+                // row 1 all zero with negative normals: its sum stays -0,
+                // which a term right of the diagonal (0 x a positive normal)
+                // would turn into +0
+                l[15] = 0.0;
+                l[16] = 0.0;
+                eps[0] = -eps[0].abs();
+                eps[1] = -eps[1].abs();
+                eps[2] = eps[2].abs();
+            }
+            let k = Kernel {
+                l,
+                ..Kernel::diagonal(&vec![0.0; n_err])
+            };
+            // starting errors with negative zeros (a shrink of a zero error)
+            let e: [f32; 16] = std::array::from_fn(|a| if a % 4 == 1 { -0.0 } else { next() });
+            let mut got = e;
+            add_lower_product(&mut got, &k.columns(), &eps, n_err);
+            let want = rows(&e, &k, &eps);
+            assert_eq!(
+                got.map(f32::to_bits),
+                want.map(f32::to_bits),
+                "trial {trial}, n_err {n_err}"
+            );
+        }
+    }
 }

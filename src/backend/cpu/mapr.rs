@@ -23,10 +23,10 @@
 //! for a given nomination and ancestors ([`mapr`]).
 
 use super::inject::{inject_particle, Pinned};
-use super::jitter::{apply_kernel, jitter_normals_block, Kernel};
+use super::jitter::{apply_kernel_columns, jitter_normals_block, Kernel};
 use super::propagate::LANES;
 use super::reduce::{exp_nonpositive, sanitize, segmented_max, segmented_sum, LOWEST};
-use super::store::Particles;
+use super::store::{ChunkMut, Particles};
 use super::{map_items, RngKey, CHUNK};
 use crate::backend::streams;
 use crate::rng::{ln_positive, u32_to_unit_f32};
@@ -138,38 +138,75 @@ pub fn mapr(
 ) -> Result<usize> {
     let mut tmp = Particles::zeros(p.model(), slots.len());
     super::gather::gather(p, ancestors, &mut tmp)?;
+    let cols = mv.kernel.columns();
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = std::arch::is_x86_feature_detected!("avx2");
     let counts: Vec<usize> = map_items(tmp.chunks_mut(CHUNK), |mut c| {
-        let mut injected = 0;
-        let mut j = 0;
-        while j < c.len {
-            // a block of LANES slots (the last padded with its last slot):
-            // split uniforms and kernel normals drawn for the block at once
-            let m = LANES.min(c.len - j);
-            let ids: [u32; LANES] = std::array::from_fn(|l| slots[c.start + j + l.min(m - 1)]);
-            let split = key.words4_at(ids, step, streams::SPLIT)[0];
-            let eps = jitter_normals_block(ids, step, key, mv.kernel.n_err);
-            for l in 0..m {
-                let slot = ids[l];
-                let mut s = c.load(j + l);
-                let meas = mv.pin.filter(|_| u32_to_unit_f32(split[l]) < mv.beta);
-                match meas {
-                    Some(pin) => {
-                        inject_particle(&mut s, slot, step, key, pin);
-                        injected += 1;
-                    }
-                    None => apply_kernel(&mut s, &eps[l], mv.kernel),
-                }
-                c.store(j + l, &s);
-            }
-            j += m;
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            // SAFETY: the CPU has AVX2 (checked above).
+            return unsafe { move_chunk_avx2(&mut c, slots, mv, &cols, key, step) };
         }
-        injected
+        move_chunk(&mut c, slots, mv, &cols, key, step)
     });
     for (j, &slot) in slots.iter().enumerate() {
         p.set(slot as usize, &tmp.get(j));
         logw[slot as usize] = mv.new_log_weight;
     }
     Ok(counts.iter().sum())
+}
+
+/// One chunk of [`mapr`]'s moves (the nominated slots' copies), in blocks
+/// of [`LANES`] slots (the last padded with its last slot): split uniforms
+/// and kernel normals drawn for the block at once. Returns how many took a
+/// measurement draw.
+#[inline(always)]
+fn move_chunk(
+    c: &mut ChunkMut<'_>,
+    slots: &[u32],
+    mv: &MaprMove<'_>,
+    cols: &[[f32; 16]; 15],
+    key: &RngKey,
+    step: u32,
+) -> usize {
+    let mut injected = 0;
+    let mut j = 0;
+    while j < c.len {
+        let m = LANES.min(c.len - j);
+        let ids: [u32; LANES] = std::array::from_fn(|l| slots[c.start + j + l.min(m - 1)]);
+        let split = key.words4_at(ids, step, streams::SPLIT)[0];
+        let eps = jitter_normals_block(ids, step, key, mv.kernel.n_err);
+        for l in 0..m {
+            let slot = ids[l];
+            let mut s = c.load(j + l);
+            let meas = mv.pin.filter(|_| u32_to_unit_f32(split[l]) < mv.beta);
+            match meas {
+                Some(pin) => {
+                    inject_particle(&mut s, slot, step, key, pin);
+                    injected += 1;
+                }
+                None => apply_kernel_columns(&mut s, &eps[l], mv.kernel, cols),
+            }
+            c.store(j + l, &s);
+        }
+        j += m;
+    }
+    injected
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+/// [`move_chunk`] compiled for AVX2 (Rust never fuses a multiply and an
+/// add, so the bits are those of the baseline build).
+unsafe fn move_chunk_avx2(
+    c: &mut ChunkMut<'_>,
+    slots: &[u32],
+    mv: &MaprMove<'_>,
+    cols: &[[f32; 16]; 15],
+    key: &RngKey,
+    step: u32,
+) -> usize {
+    move_chunk(c, slots, mv, cols, key, step)
 }
 
 #[cfg(test)]
