@@ -93,6 +93,14 @@ impl Kernel {
         self
     }
 
+    /// `L` by columns, each padded to 16 rows: `cols[b][a] = l[a * 15 + b]`
+    /// (zero for `a >= 15`), the layout [`apply_kernel_columns`] reads.
+    pub fn columns(&self) -> [[f32; 16]; 15] {
+        std::array::from_fn(|b| {
+            std::array::from_fn(|a| if a < 15 { self.l[a * 15 + b] } else { 0.0 })
+        })
+    }
+
     /// A diagonal kernel with the given 1-sigmas.
     pub fn diagonal(sigmas: &[f64]) -> Kernel {
         let n_err = sigmas.len().min(15);
@@ -160,16 +168,6 @@ pub fn jitter_particle(s: &mut State, particle: u32, step: u32, key: &RngKey, k:
 #[inline]
 pub fn apply_kernel(s: &mut State, eps: &[f32; 16], k: &Kernel) {
     apply_kernel_columns(s, eps, k, &k.columns());
-}
-
-impl Kernel {
-    /// `L` by columns, each padded to 16 rows: `cols[b][a] = l[a * 15 + b]`
-    /// (zero for `a >= 15`).
-    pub fn columns(&self) -> [[f32; 16]; 15] {
-        std::array::from_fn(|b| {
-            std::array::from_fn(|a| if a < 15 { self.l[a * 15 + b] } else { 0.0 })
-        })
-    }
 }
 
 /// [`apply_kernel`] with the kernel's [`Kernel::columns`] computed once by
