@@ -223,40 +223,49 @@ fn add_lower_product(e: &mut [f32; 16], cols: &[[f32; 16]; 15], eps: &[f32; 16],
 /// [`jitter_particle`]. On x86-64 with AVX2 the chunks run compiled for it
 /// (the same operations, so the same bits).
 pub fn jitter(p: &mut Particles, mask: Option<&[u8]>, k: &Kernel, key: &RngKey, step: u32) {
-    let cols = k.columns();
+    let d = KernelDraw {
+        mask,
+        k,
+        cols: k.columns(),
+        key,
+        step,
+    };
     #[cfg(target_arch = "x86_64")]
     let avx2 = std::arch::is_x86_feature_detected!("avx2");
     for_each_item(p.chunks_mut(CHUNK), |mut c| {
         #[cfg(target_arch = "x86_64")]
         if avx2 {
             // SAFETY: the CPU has AVX2 (checked above).
-            unsafe { jitter_chunk_avx2(&mut c, mask, k, &cols, key, step) };
+            unsafe { jitter_chunk_avx2(&mut c, &d) };
             return;
         }
-        jitter_chunk(&mut c, mask, k, &cols, key, step);
+        jitter_chunk(&mut c, &d);
     });
+}
+
+/// What every chunk of one [`jitter`] call shares.
+struct KernelDraw<'a> {
+    mask: Option<&'a [u8]>,
+    k: &'a Kernel,
+    /// `k`'s [`Kernel::columns`], computed once per call.
+    cols: [[f32; 16]; 15],
+    key: &'a RngKey,
+    step: u32,
 }
 
 /// One chunk of [`jitter`], in blocks of [`LANES`].
 #[inline(always)]
-fn jitter_chunk(
-    c: &mut ChunkMut<'_>,
-    mask: Option<&[u8]>,
-    k: &Kernel,
-    cols: &[[f32; 16]; 15],
-    key: &RngKey,
-    step: u32,
-) {
-    let picked = |i: usize| mask.is_none_or(|m| m[i] != 0);
+fn jitter_chunk(c: &mut ChunkMut<'_>, d: &KernelDraw<'_>) {
+    let picked = |i: usize| d.mask.is_none_or(|m| m[i] != 0);
     let mut j = 0;
     while j < c.len {
         let m = LANES.min(c.len - j);
         if (0..m).any(|l| picked(c.start + j + l)) {
-            let eps = jitter_normals_block(lane_ids(c.start + j), step, key, k.n_err);
+            let eps = jitter_normals_block(lane_ids(c.start + j), d.step, d.key, d.k.n_err);
             for (l, e) in eps.iter().enumerate().take(m) {
                 if picked(c.start + j + l) {
                     let mut s = c.load(j + l);
-                    apply_kernel_columns(&mut s, e, k, cols);
+                    apply_kernel_columns(&mut s, e, d.k, &d.cols);
                     c.store(j + l, &s);
                 }
             }
@@ -269,15 +278,8 @@ fn jitter_chunk(
 #[target_feature(enable = "avx2")]
 /// [`jitter_chunk`] compiled for AVX2 (Rust never fuses a multiply and an
 /// add, so the bits are those of the baseline build).
-unsafe fn jitter_chunk_avx2(
-    c: &mut ChunkMut<'_>,
-    mask: Option<&[u8]>,
-    k: &Kernel,
-    cols: &[[f32; 16]; 15],
-    key: &RngKey,
-    step: u32,
-) {
-    jitter_chunk(c, mask, k, cols, key, step)
+unsafe fn jitter_chunk_avx2(c: &mut ChunkMut<'_>, d: &KernelDraw<'_>) {
+    jitter_chunk(c, d)
 }
 
 #[cfg(test)]

@@ -138,16 +138,22 @@ pub fn mapr(
 ) -> Result<usize> {
     let mut tmp = Particles::zeros(p.model(), slots.len());
     super::gather::gather(p, ancestors, &mut tmp)?;
-    let cols = mv.kernel.columns();
+    let d = MoveDraw {
+        slots,
+        mv,
+        cols: mv.kernel.columns(),
+        key,
+        step,
+    };
     #[cfg(target_arch = "x86_64")]
     let avx2 = std::arch::is_x86_feature_detected!("avx2");
     let counts: Vec<usize> = map_items(tmp.chunks_mut(CHUNK), |mut c| {
         #[cfg(target_arch = "x86_64")]
         if avx2 {
             // SAFETY: the CPU has AVX2 (checked above).
-            return unsafe { move_chunk_avx2(&mut c, slots, mv, &cols, key, step) };
+            return unsafe { move_chunk_avx2(&mut c, &d) };
         }
-        move_chunk(&mut c, slots, mv, &cols, key, step)
+        move_chunk(&mut c, &d)
     });
     for (j, &slot) in slots.iter().enumerate() {
         p.set(slot as usize, &tmp.get(j));
@@ -156,19 +162,30 @@ pub fn mapr(
     Ok(counts.iter().sum())
 }
 
+/// What every chunk of one [`mapr`] call shares.
+#[derive(Clone, Copy)]
+struct MoveDraw<'a> {
+    slots: &'a [u32],
+    mv: &'a MaprMove<'a>,
+    /// The kernel's [`Kernel::columns`], computed once per call.
+    cols: [[f32; 16]; 15],
+    key: &'a RngKey,
+    step: u32,
+}
+
 /// One chunk of [`mapr`]'s moves (the nominated slots' copies), in blocks
 /// of [`LANES`] slots (the last padded with its last slot): split uniforms
 /// and kernel normals drawn for the block at once. Returns how many took a
 /// measurement draw.
 #[inline(always)]
-fn move_chunk(
-    c: &mut ChunkMut<'_>,
-    slots: &[u32],
-    mv: &MaprMove<'_>,
-    cols: &[[f32; 16]; 15],
-    key: &RngKey,
-    step: u32,
-) -> usize {
+fn move_chunk(c: &mut ChunkMut<'_>, d: &MoveDraw<'_>) -> usize {
+    let MoveDraw {
+        slots,
+        mv,
+        cols,
+        key,
+        step,
+    } = *d;
     let mut injected = 0;
     let mut j = 0;
     while j < c.len {
@@ -185,7 +202,7 @@ fn move_chunk(
                     inject_particle(&mut s, slot, step, key, pin);
                     injected += 1;
                 }
-                None => apply_kernel_columns(&mut s, &eps[l], mv.kernel, cols),
+                None => apply_kernel_columns(&mut s, &eps[l], mv.kernel, &cols),
             }
             c.store(j + l, &s);
         }
@@ -198,15 +215,8 @@ fn move_chunk(
 #[target_feature(enable = "avx2")]
 /// [`move_chunk`] compiled for AVX2 (Rust never fuses a multiply and an
 /// add, so the bits are those of the baseline build).
-unsafe fn move_chunk_avx2(
-    c: &mut ChunkMut<'_>,
-    slots: &[u32],
-    mv: &MaprMove<'_>,
-    cols: &[[f32; 16]; 15],
-    key: &RngKey,
-    step: u32,
-) -> usize {
-    move_chunk(c, slots, mv, cols, key, step)
+unsafe fn move_chunk_avx2(c: &mut ChunkMut<'_>, d: &MoveDraw<'_>) -> usize {
+    move_chunk(c, d)
 }
 
 #[cfg(test)]
