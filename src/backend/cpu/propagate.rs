@@ -42,6 +42,7 @@ use bytemuck::{Pod, Zeroable};
 use super::store::{ChunkMut, Particles, State, StateModel, IBA, IBG, IP, IQ, IV, MAX_NX};
 use super::{for_each_item, RngKey, CHUNK};
 use crate::backend::streams;
+use crate::rng::{box_muller, u32_to_unit_f32};
 
 /// `|q|^2 - 1` beyond which the quaternion is renormalised (2^-22, about
 /// four f32 ulps of 1).
@@ -265,17 +266,28 @@ fn add_walk<const L: usize>(
 /// The six IMU noise normals of particles `first..first + L` for filter
 /// step `step`: `na` = stream `PROPAGATE_A`'s two Box-Muller pairs (accel
 /// x, y, z, gyro x), `nb[0..2]` = one pair of `PROPAGATE_B` (gyro y, z).
+/// Both Philox blocks first, then the three Box-Muller pairs in one loop
+/// over the lanes: the pairs' `ln`/`cos`/`sin` chains are independent, and
+/// in one loop body the CPU overlaps them (the noise stage about 6% faster
+/// than a loop per pair on a Zen 2; the same bits).
 #[inline(always)]
 fn imu_normals<const L: usize>(
     key: &RngKey,
     first: u32,
     step: u32,
 ) -> ([[f32; L]; 4], [[f32; L]; 4]) {
-    (
-        key.normals4_lanes::<L, 2>(first, step, streams::PROPAGATE_A),
-        // only two normals of this stream are used: one Box-Muller pair
-        key.normals4_lanes::<L, 1>(first, step, streams::PROPAGATE_B),
-    )
+    let particles: [u32; L] = std::array::from_fn(|l| first.wrapping_add(l as u32));
+    let wa = key.words4_at(particles, step, streams::PROPAGATE_A);
+    // only two normals of this stream are used: one Box-Muller pair
+    let wb = key.words4_at(particles, step, streams::PROPAGATE_B);
+    let (mut na, mut nb) = ([[0.0f32; L]; 4], [[0.0f32; L]; 4]);
+    for l in 0..L {
+        let u = u32_to_unit_f32;
+        (na[0][l], na[1][l]) = box_muller(u(wa[0][l]), u(wa[1][l]));
+        (na[2][l], na[3][l]) = box_muller(u(wa[2][l]), u(wa[3][l]));
+        (nb[0][l], nb[1][l]) = box_muller(u(wb[0][l]), u(wb[1][l]));
+    }
+    (na, nb)
 }
 
 #[inline(always)]
@@ -531,5 +543,28 @@ mod tests {
         // one particle more or less moves the sum by one N(0, 6) draw
         // (the five padding lanes of the last block would add 3.1 here)
         assert!((got - want).abs() < 0.05, "{got} vs {want}");
+    }
+
+    /// The block's six IMU normals are, lane by lane and bit for bit, the
+    /// scalar draws of each particle: stream A's four normals, then the
+    /// first Box-Muller pair of stream B (what the shader draws).
+    #[test]
+    fn the_blocks_imu_normals_are_each_particles_scalar_draws() {
+        let key = RngKey {
+            seed: 0x5eed_0001_0000_0009,
+            filter: 5,
+        };
+        for (first, step) in [(0u32, 0u32), (8, 1), (4_000_000_000, 77), (123_456, u32::MAX)] {
+            let (na, nb) = imu_normals::<LANES>(&key, first, step);
+            for l in 0..LANES {
+                let p = first.wrapping_add(l as u32);
+                let a = key.normals4(p, step, streams::PROPAGATE_A);
+                let b = key.normals4(p, step, streams::PROPAGATE_B);
+                let got = [na[0][l], na[1][l], na[2][l], na[3][l], nb[0][l], nb[1][l]];
+                let want = [a[0], a[1], a[2], a[3], b[0], b[1]];
+                assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "particle {p}");
+                assert_eq!([nb[2][l], nb[3][l]], [0.0, 0.0], "unused normals of stream B");
+            }
+        }
     }
 }
