@@ -48,7 +48,7 @@ fn diag9(sv: Vector3<f64>, sp: Vector3<f64>, sa: Vector3<f64>) -> SMatrix<f64, 9
 }
 
 impl InitialState {
-    /// The state as an [`Estimate`] (what a filter reports before its
+    /// The state as an [`Estimate`](super::api::Estimate) (what a filter reports before its
     /// first step), with effective sample size `ess` (particle filters).
     pub fn estimate(&self, ess: Option<f64>) -> super::api::Estimate {
         super::api::Estimate {

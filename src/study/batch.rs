@@ -3,7 +3,7 @@
 //! [`GpuParticleBatch`], so one dispatch moves `B x N` particles.
 //!
 //! Each run keeps its own [`Navigator`], exactly as [`super::run::run_log`]
-//! drives it, around a [`Tape`]: a stand-in filter that records the calls
+//! drives it, around a `Tape`: a stand-in filter that records the calls
 //! the navigator makes (IMU batches, measurements) instead of computing.
 //! The runs are advanced side by side to each output instant
 //! ([`Replayer::advance`]); their recorded calls are then played on the

@@ -331,7 +331,7 @@ pub fn moments_mean(w: &[f32], rows: &[&[f32]], seg_len: usize, segments: usize)
 /// First pass of the weighted covariance about `means` (shader
 /// `moments_cov`): for each pair `c <= e` (row-major upper triangle, pair
 /// index `q`), block sums of `(w * (x_c - m_c)) * (x_e - m_e)` at
-/// `(q * segments + seg) * blocks + blk` ([`moment_pass`] blocks);
+/// `(q * segments + seg) * blocks + blk` (`moment_pass` blocks);
 /// `means[c * segments + seg]`, `rows` as in [`moments_mean`].
 pub fn moments_cov(
     w: &[f32],
