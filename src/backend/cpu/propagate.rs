@@ -266,20 +266,34 @@ fn add_walk<const L: usize>(
 /// The six IMU noise normals of particles `first..first + L` for filter
 /// step `step`: `na` = stream `PROPAGATE_A`'s two Box-Muller pairs (accel
 /// x, y, z, gyro x), `nb[0..2]` = one pair of `PROPAGATE_B` (gyro y, z).
-/// Both Philox blocks first, then the three Box-Muller pairs in one loop
-/// over the lanes: the pairs' `ln`/`cos`/`sin` chains are independent, and
-/// in one loop body the CPU overlaps them (the noise stage about 6% faster
-/// than a loop per pair on a Zen 2; the same bits).
 #[inline(always)]
 fn imu_normals<const L: usize>(
     key: &RngKey,
     first: u32,
     step: u32,
 ) -> ([[f32; L]; 4], [[f32; L]; 4]) {
+    six_normals(key, first, step, [streams::PROPAGATE_A, streams::PROPAGATE_B])
+}
+
+/// Six normals of particles `first..first + L` from two streams: all four
+/// of `streams[0]` (`na`), the first Box-Muller pair of `streams[1]`
+/// (`nb[0..2]`; `nb[2..4]` are zero), as [`RngKey::normals4_lanes`] with
+/// `K = 2` and `K = 1` draws them. Both Philox blocks first, then the three
+/// Box-Muller pairs in one loop over the lanes: the pairs' `ln`/`cos`/`sin`
+/// chains are independent, and in one loop body the CPU overlaps them (the
+/// noise stage about 6% faster than a loop per pair on a Zen 2; the same
+/// bits).
+#[inline(always)]
+fn six_normals<const L: usize>(
+    key: &RngKey,
+    first: u32,
+    step: u32,
+    streams: [u32; 2],
+) -> ([[f32; L]; 4], [[f32; L]; 4]) {
     let particles: [u32; L] = std::array::from_fn(|l| first.wrapping_add(l as u32));
-    let wa = key.words4_at(particles, step, streams::PROPAGATE_A);
-    // only two normals of this stream are used: one Box-Muller pair
-    let wb = key.words4_at(particles, step, streams::PROPAGATE_B);
+    let wa = key.words4_at(particles, step, streams[0]);
+    // only two normals of the second stream are used: one Box-Muller pair
+    let wb = key.words4_at(particles, step, streams[1]);
     let (mut na, mut nb) = ([[0.0f32; L]; 4], [[0.0f32; L]; 4]);
     for l in 0..L {
         let u = u32_to_unit_f32;
@@ -418,12 +432,8 @@ pub fn propagate_block<const L: usize>(
         // 5. random walks
         if prm.noise {
             if bias {
-                let nc = prm
-                    .key
-                    .normals4_lanes::<L, 2>(first, st.step, streams::PROPAGATE_BIAS_A);
-                let nd = prm
-                    .key
-                    .normals4_lanes::<L, 1>(first, st.step, streams::PROPAGATE_BIAS_B);
+                let bias_streams = [streams::PROPAGATE_BIAS_A, streams::PROPAGATE_BIAS_B];
+                let (nc, nd) = six_normals::<L>(&prm.key, first, st.step, bias_streams);
                 add_walk(x, IBG, st.sigma[2], &nc, 0);
                 let (sba, mut z) = (st.sigma[3], [[0.0f32; L]; 4]);
                 z[0] = nc[3];
@@ -545,21 +555,29 @@ mod tests {
         assert!((got - want).abs() < 0.05, "{got} vs {want}");
     }
 
-    /// The block's six IMU normals are, lane by lane and bit for bit, the
-    /// scalar draws of each particle: stream A's four normals, then the
-    /// first Box-Muller pair of stream B (what the shader draws).
+    /// The block's six IMU normals (and the six of the bias walks) are, lane
+    /// by lane and bit for bit, the scalar draws of each particle: stream
+    /// A's four normals, then the first Box-Muller pair of stream B (what
+    /// the shader draws).
     #[test]
-    fn the_blocks_imu_normals_are_each_particles_scalar_draws() {
+    fn the_blocks_six_normals_are_each_particles_scalar_draws() {
         let key = RngKey {
             seed: 0x5eed_0001_0000_0009,
             filter: 5,
         };
-        for (first, step) in [(0u32, 0u32), (8, 1), (4_000_000_000, 77), (123_456, u32::MAX)] {
-            let (na, nb) = imu_normals::<LANES>(&key, first, step);
+        let imu = [streams::PROPAGATE_A, streams::PROPAGATE_B];
+        let bias = [streams::PROPAGATE_BIAS_A, streams::PROPAGATE_BIAS_B];
+        let cases = [(0u32, 0u32), (8, 1), (4_000_000_000, 77), (123_456, u32::MAX)];
+        for ((first, step), pair) in cases.into_iter().flat_map(|c| [(c, imu), (c, bias)]) {
+            let (na, nb) = if pair == imu {
+                imu_normals::<LANES>(&key, first, step)
+            } else {
+                six_normals::<LANES>(&key, first, step, pair)
+            };
             for l in 0..LANES {
                 let p = first.wrapping_add(l as u32);
-                let a = key.normals4(p, step, streams::PROPAGATE_A);
-                let b = key.normals4(p, step, streams::PROPAGATE_B);
+                let a = key.normals4(p, step, pair[0]);
+                let b = key.normals4(p, step, pair[1]);
                 let got = [na[0][l], na[1][l], na[2][l], na[3][l], nb[0][l], nb[1][l]];
                 let want = [a[0], a[1], a[2], a[3], b[0], b[1]];
                 assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "particle {p}");
