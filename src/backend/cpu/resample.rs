@@ -303,6 +303,27 @@ mod tests {
             search_ordered(&cdf, &mut b, pos);
             assert_eq!(a, b, "M = {m}");
         }
+        // degenerate weights: long flat stretches (only every 37th and the
+        // last few particles weigh anything), where the walk crosses many
+        // entries per slot
+        let sparse: Vec<f32> = (0..n)
+            .map(|i| if i % 37 == 5 || i + 3 >= n { 0.5 + (i % 11) as f32 } else { 0.0 })
+            .collect();
+        let mut scdf = vec![0.0f32; n];
+        segmented_scan(&sparse, &mut scdf, n, 1);
+        let (stotal, smax) = (scdf[n - 1], scdf[n - 1].next_down());
+        for m in [n, 7, 3 * n] {
+            let pos = |i: usize| ((i as f32 + 0.7) * (stotal * (1.0 / m as f32))).min(smax);
+            let (mut a, mut b) = (vec![0u32; m], vec![0u32; m]);
+            search_parallel(&scdf, &mut a, pos);
+            search_ordered(&scdf, &mut b, pos);
+            assert_eq!(a, b, "sparse weights, M = {m}");
+            if m >= n {
+                // the last slot's position is within 0.3 / n of the total,
+                // inside the last particle's weight (> 1/4000 of it)
+                assert_eq!(b[m - 1] as usize, n - 1, "the last slot's ancestor");
+            }
+        }
         // a dip: the CDF decreases by one ulp at one entry
         let mut dipped = cdf.clone();
         dipped[CHUNK + 3] = dipped[CHUNK + 2].next_down();

@@ -34,6 +34,61 @@ pub fn scan_blocks(seg_len: usize) -> usize {
 /// Scans one block (`x`, at most [`SCAN_BLOCK`] elements, the rest zero)
 /// into `out` (same length) and returns the block total `I_255`.
 fn block(x: &[f32], out: &mut [f32]) -> f32 {
+    let whole = (
+        <&[f32; SCAN_BLOCK]>::try_from(x),
+        <&mut [f32; SCAN_BLOCK]>::try_from(&mut *out),
+    );
+    if let (Ok(x), Ok(out)) = whole {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { full_block_avx2(x, out) };
+        }
+        return full_block(x, out);
+    }
+    partial_block(x, out)
+}
+
+/// [`full_block`] compiled for AVX2 (the same operations, eight threads'
+/// values per instruction).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn full_block_avx2(x: &[f32; SCAN_BLOCK], out: &mut [f32; SCAN_BLOCK]) -> f32 {
+    full_block(x, out)
+}
+
+/// [`block`] of a whole block: the same additions and `min`s, thread
+/// totals and partial sums kept word-major (`a[k][t]`) so that each step
+/// runs over all 256 threads at once.
+#[inline(always)]
+fn full_block(x: &[f32; SCAN_BLOCK], out: &mut [f32; SCAN_BLOCK]) -> f32 {
+    let mut a = [[0.0f32; SCAN_THREADS]; SCAN_PER_THREAD];
+    for (t, c) in x.chunks_exact(SCAN_PER_THREAD).enumerate() {
+        a[0][t] = c[0];
+        a[1][t] = a[0][t] + c[1];
+        a[2][t] = a[1][t] + c[2];
+        a[3][t] = a[2][t] + c[3];
+    }
+    let mut v = a[SCAN_PER_THREAD - 1];
+    let mut o = 1;
+    while o < SCAN_THREADS {
+        let old = v;
+        for t in o..SCAN_THREADS {
+            v[t] += old[t - o];
+        }
+        o <<= 1;
+    }
+    for (t, y) in out.chunks_exact_mut(SCAN_PER_THREAD).enumerate() {
+        let e = if t > 0 { v[t - 1] } else { 0.0 };
+        for (k, yk) in y.iter_mut().enumerate() {
+            *yk = (e + a[k][t]).min(v[t]);
+        }
+    }
+    v[SCAN_THREADS - 1]
+}
+
+/// [`block`] of a block shorter than [`SCAN_BLOCK`] (padded with zeros).
+fn partial_block(x: &[f32], out: &mut [f32]) -> f32 {
     let mut a = [[0.0f32; SCAN_PER_THREAD]; SCAN_THREADS];
     let mut v = [0.0f32; SCAN_THREADS];
     for (t, (at, vt)) in a.iter_mut().zip(v.iter_mut()).enumerate() {
@@ -136,6 +191,36 @@ pub fn segmented_scan(w: &[f32], cdf: &mut [f32], seg_len: usize, segments: usiz
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The whole-block path (word-major, AVX2 where the CPU has it) gives
+    /// the bits of the general loop, which follows the shader thread by
+    /// thread, over blocks of uneven weights with zeros, subnormals and
+    /// values that round.
+    #[test]
+    fn the_whole_block_path_is_the_general_loop_bit_for_bit() {
+        let mut h = 0x9e37_79b9u32;
+        for case in 0..200 {
+            let x: Vec<f32> = (0..SCAN_BLOCK)
+                .map(|i| {
+                    h ^= h << 13;
+                    h ^= h >> 17;
+                    h ^= h << 5;
+                    match (h >> 28, case % 4) {
+                        (0, _) => 0.0,
+                        (1, 0) => f32::from_bits(h >> 12), // subnormal
+                        _ => (h >> 8) as f32 * 1e-3 * 0.1f32.powi((i % 7) as i32),
+                    }
+                })
+                .collect();
+            let (mut fast, mut general) = (vec![0.0; SCAN_BLOCK], vec![0.0; SCAN_BLOCK]);
+            let tf = block(&x, &mut fast);
+            let tg = partial_block(&x, &mut general);
+            assert_eq!(tf.to_bits(), tg.to_bits(), "case {case}: block total");
+            for (j, (f, g)) in fast.iter().zip(&general).enumerate() {
+                assert_eq!(f.to_bits(), g.to_bits(), "case {case}, element {j}");
+            }
+        }
+    }
 
     #[test]
     fn integer_weights_scan_exactly_across_levels() {
