@@ -272,7 +272,12 @@ fn imu_normals<const L: usize>(
     first: u32,
     step: u32,
 ) -> ([[f32; L]; 4], [[f32; L]; 4]) {
-    six_normals(key, first, step, [streams::PROPAGATE_A, streams::PROPAGATE_B])
+    six_normals(
+        key,
+        first,
+        step,
+        [streams::PROPAGATE_A, streams::PROPAGATE_B],
+    )
 }
 
 /// Six normals of particles `first..first + L` from two streams: all four
@@ -567,7 +572,12 @@ mod tests {
         };
         let imu = [streams::PROPAGATE_A, streams::PROPAGATE_B];
         let bias = [streams::PROPAGATE_BIAS_A, streams::PROPAGATE_BIAS_B];
-        let cases = [(0u32, 0u32), (8, 1), (4_000_000_000, 77), (123_456, u32::MAX)];
+        let cases = [
+            (0u32, 0u32),
+            (8, 1),
+            (4_000_000_000, 77),
+            (123_456, u32::MAX),
+        ];
         for ((first, step), pair) in cases.into_iter().flat_map(|c| [(c, imu), (c, bias)]) {
             let (na, nb) = if pair == imu {
                 imu_normals::<LANES>(&key, first, step)
@@ -580,8 +590,16 @@ mod tests {
                 let b = key.normals4(p, step, pair[1]);
                 let got = [na[0][l], na[1][l], na[2][l], na[3][l], nb[0][l], nb[1][l]];
                 let want = [a[0], a[1], a[2], a[3], b[0], b[1]];
-                assert_eq!(got.map(f32::to_bits), want.map(f32::to_bits), "particle {p}");
-                assert_eq!([nb[2][l], nb[3][l]], [0.0, 0.0], "unused normals of stream B");
+                assert_eq!(
+                    got.map(f32::to_bits),
+                    want.map(f32::to_bits),
+                    "particle {p}"
+                );
+                assert_eq!(
+                    [nb[2][l], nb[3][l]],
+                    [0.0, 0.0],
+                    "unused normals of stream B"
+                );
             }
         }
     }

@@ -307,7 +307,13 @@ mod tests {
         // last few particles weigh anything), where the walk crosses many
         // entries per slot
         let sparse: Vec<f32> = (0..n)
-            .map(|i| if i % 37 == 5 || i + 3 >= n { 0.5 + (i % 11) as f32 } else { 0.0 })
+            .map(|i| {
+                if i % 37 == 5 || i + 3 >= n {
+                    0.5 + (i % 11) as f32
+                } else {
+                    0.0
+                }
+            })
             .collect();
         let mut scdf = vec![0.0f32; n];
         segmented_scan(&sparse, &mut scdf, n, 1);

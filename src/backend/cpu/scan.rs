@@ -32,21 +32,34 @@ pub fn scan_blocks(seg_len: usize) -> usize {
 }
 
 /// Scans one block (`x`, at most [`SCAN_BLOCK`] elements, the rest zero)
-/// into `out` (same length) and returns the block total `I_255`.
+/// into `out` (same length) and returns the block total `I_255`. A short
+/// block is scanned padded with zeros, the values the shader's threads read
+/// past the end.
 fn block(x: &[f32], out: &mut [f32]) -> f32 {
     let whole = (
         <&[f32; SCAN_BLOCK]>::try_from(x),
         <&mut [f32; SCAN_BLOCK]>::try_from(&mut *out),
     );
     if let (Ok(x), Ok(out)) = whole {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { full_block_avx2(x, out) };
-        }
-        return full_block(x, out);
+        return scan_whole(x, out);
     }
-    partial_block(x, out)
+    let mut padded = [0.0f32; SCAN_BLOCK];
+    padded[..x.len()].copy_from_slice(x);
+    let mut scanned = [0.0f32; SCAN_BLOCK];
+    let total = scan_whole(&padded, &mut scanned);
+    out.copy_from_slice(&scanned[..out.len()]);
+    total
+}
+
+/// [`full_block`], compiled for AVX2 where the CPU has it.
+#[inline]
+fn scan_whole(x: &[f32; SCAN_BLOCK], out: &mut [f32; SCAN_BLOCK]) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { full_block_avx2(x, out) };
+    }
+    full_block(x, out)
 }
 
 /// [`full_block`] compiled for AVX2 (the same operations, eight threads'
@@ -83,35 +96,6 @@ fn full_block(x: &[f32; SCAN_BLOCK], out: &mut [f32; SCAN_BLOCK]) -> f32 {
         for (k, yk) in y.iter_mut().enumerate() {
             *yk = (e + a[k][t]).min(v[t]);
         }
-    }
-    v[SCAN_THREADS - 1]
-}
-
-/// [`block`] of a block shorter than [`SCAN_BLOCK`] (padded with zeros).
-fn partial_block(x: &[f32], out: &mut [f32]) -> f32 {
-    let mut a = [[0.0f32; SCAN_PER_THREAD]; SCAN_THREADS];
-    let mut v = [0.0f32; SCAN_THREADS];
-    for (t, (at, vt)) in a.iter_mut().zip(v.iter_mut()).enumerate() {
-        let mut acc = 0.0f32;
-        for (k, ak) in at.iter_mut().enumerate() {
-            let x = x.get(t * SCAN_PER_THREAD + k).copied().unwrap_or(0.0);
-            acc = if k == 0 { x } else { acc + x };
-            *ak = acc;
-        }
-        *vt = acc;
-    }
-    let mut o = 1;
-    while o < SCAN_THREADS {
-        let old = v;
-        for t in o..SCAN_THREADS {
-            v[t] += old[t - o];
-        }
-        o <<= 1;
-    }
-    for (j, y) in out.iter_mut().enumerate() {
-        let (t, k) = (j / SCAN_PER_THREAD, j % SCAN_PER_THREAD);
-        let e = if t > 0 { v[t - 1] } else { 0.0 };
-        *y = (e + a[t][k]).min(v[t]);
     }
     v[SCAN_THREADS - 1]
 }
@@ -192,29 +176,61 @@ pub fn segmented_scan(w: &[f32], cdf: &mut [f32], seg_len: usize, segments: usiz
 mod tests {
     use super::*;
 
-    /// The whole-block path (word-major, AVX2 where the CPU has it) gives
-    /// the bits of the general loop, which follows the shader thread by
-    /// thread, over blocks of uneven weights with zeros, subnormals and
-    /// values that round.
+    /// The shader's block scan written thread by thread, as the module docs
+    /// give it (any length up to a block, zeros past the end): the
+    /// reference [`block`] is checked against.
+    fn reference_block(x: &[f32], out: &mut [f32]) -> f32 {
+        let mut a = [[0.0f32; SCAN_PER_THREAD]; SCAN_THREADS];
+        let mut v = [0.0f32; SCAN_THREADS];
+        for (t, (at, vt)) in a.iter_mut().zip(v.iter_mut()).enumerate() {
+            let mut acc = 0.0f32;
+            for (k, ak) in at.iter_mut().enumerate() {
+                let x = x.get(t * SCAN_PER_THREAD + k).copied().unwrap_or(0.0);
+                acc = if k == 0 { x } else { acc + x };
+                *ak = acc;
+            }
+            *vt = acc;
+        }
+        let mut o = 1;
+        while o < SCAN_THREADS {
+            let old = v;
+            for t in o..SCAN_THREADS {
+                v[t] += old[t - o];
+            }
+            o <<= 1;
+        }
+        for (j, y) in out.iter_mut().enumerate() {
+            let (t, k) = (j / SCAN_PER_THREAD, j % SCAN_PER_THREAD);
+            let e = if t > 0 { v[t - 1] } else { 0.0 };
+            *y = (e + a[t][k]).min(v[t]);
+        }
+        v[SCAN_THREADS - 1]
+    }
+
+    /// The block scan (word-major, AVX2 where the CPU has it, short blocks
+    /// padded) gives the bits of the thread-by-thread reference, over whole
+    /// and short blocks of uneven weights with zeros, subnormals and values
+    /// that round.
     #[test]
-    fn the_whole_block_path_is_the_general_loop_bit_for_bit() {
+    fn the_block_scan_is_the_thread_by_thread_loop_bit_for_bit() {
         let mut h = 0x9e37_79b9u32;
         for case in 0..200 {
-            let x: Vec<f32> = (0..SCAN_BLOCK)
+            let len = [SCAN_BLOCK, 1, 3, 999, SCAN_BLOCK - 1][case % 5];
+            let x: Vec<f32> = (0..len)
                 .map(|i| {
                     h ^= h << 13;
                     h ^= h >> 17;
                     h ^= h << 5;
-                    match (h >> 28, case % 4) {
+                    match (h >> 28, case % 3) {
                         (0, _) => 0.0,
                         (1, 0) => f32::from_bits(h >> 12), // subnormal
                         _ => (h >> 8) as f32 * 1e-3 * 0.1f32.powi((i % 7) as i32),
                     }
                 })
                 .collect();
-            let (mut fast, mut general) = (vec![0.0; SCAN_BLOCK], vec![0.0; SCAN_BLOCK]);
+            let (mut fast, mut general) = (vec![0.0; len], vec![0.0; len]);
             let tf = block(&x, &mut fast);
-            let tg = partial_block(&x, &mut general);
+            let tg = reference_block(&x, &mut general);
             assert_eq!(tf.to_bits(), tg.to_bits(), "case {case}: block total");
             for (j, (f, g)) in fast.iter().zip(&general).enumerate() {
                 assert_eq!(f.to_bits(), g.to_bits(), "case {case}, element {j}");
