@@ -16,7 +16,11 @@ If `particles` is not importable it falls back to numpy's own systematic
 resampling (searchsorted) and says so.
 
 Usage: python3 benches/numpy_bootstrap.py [--n 1000,10000,100000,1000000]
-       [--reps R] [--json OUT]
+       [--reps R] [--json OUT] [--stages]
+With --stages, each N's record also has `stages_ns_per_particle`: the median
+ns per particle of propagate, weight, resample (normalise + systematic +
+gather) and noise (the six normals alone), timed stage by stage after the
+whole steps, to set beside `auvnav bench --steps 1`'s columns.
 Threads: numpy's element-wise operations and its RNG are single-threaded;
 OMP_NUM_THREADS / OPENBLAS_NUM_THREADS / NUMBA_NUM_THREADS change nothing
 measurable here (no BLAS call), but the script reports what they were.
@@ -140,13 +144,47 @@ def weight_dvl(x, beams):
     return logw
 
 
-def step(x, beams, rng):
+STAGES = ("propagate", "weight", "resample")
+
+
+def step(x, beams, rng, laps=None):
+    """One bootstrap step; with `laps` (a dict of lists), the seconds of each
+    of STAGES are appended to it: `propagate` (one IMU step, its draws
+    included), `weight` (the DVL log-likelihood), `resample` (normalise,
+    systematic resampling, gather), the split `auvnav bench` reports."""
+    t0 = time.perf_counter()
     propagate(x, (0.0, 0.0, -9.81), (0.0, 0.0, 0.0), rng)
+    t1 = time.perf_counter()
     logw = weight_dvl(x, beams)
+    t2 = time.perf_counter()
     w = normalise(logw)
     a = systematic(w, len(w), rng)
     for k in x:
         x[k] = x[k][a]
+    if laps is not None:
+        t3 = time.perf_counter()
+        for name, dt in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2)):
+            laps[name].append(dt)
+
+
+def noise(n, rng):
+    """The propagation's random draws alone (six float32 normals per
+    particle, as `propagate` draws them): `auvnav bench`'s `noise` stage."""
+    rng.standard_normal((3, n), dtype=F32)
+    rng.standard_normal((3, n), dtype=F32)
+
+
+def stage_medians(x, beams, rng, reps):
+    """Median ns per particle of each stage over `reps` steps, and of the
+    draws alone."""
+    n = x["u"].shape[0]
+    laps = {name: [] for name in STAGES + ("noise",)}
+    for _ in range(reps):
+        step(x, beams, rng, laps)
+        t0 = time.perf_counter()
+        noise(n, rng)
+        laps["noise"].append(time.perf_counter() - t0)
+    return {name: float(np.median(v)) / n * 1e9 for name, v in laps.items()}
 
 
 def main():
@@ -154,6 +192,9 @@ def main():
     ap.add_argument("--n", default="1000,10000,100000,1000000")
     ap.add_argument("--reps", type=int, default=0, help="steps timed per N (0: auto)")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--stages", action="store_true",
+                    help="after the timed steps, time each stage alone (medians of as many "
+                         "steps): propagate, weight, resample, and the draws alone (noise)")
     args = ap.parse_args()
     rng = np.random.default_rng(2016)
     beams = (D @ np.array([1.5, 0.0, 0.0])).astype(F32)
@@ -167,8 +208,13 @@ def main():
             step(x, beams, rng)
         dt = (time.perf_counter() - t0) / reps
         rec = {"n": n, "step_s": dt, "step_ns_per_particle": dt / n * 1e9, "reps": reps}
+        line = f"numpy bootstrap N={n:>8}: {dt * 1e3:9.3f} ms/step  {dt / n * 1e9:8.1f} ns/particle-step"
+        if args.stages:
+            rec["stages_ns_per_particle"] = stage_medians(x, beams, rng, reps)
+            line += "  (" + ", ".join(f"{k} {v:.1f}" for k, v in
+                                      rec["stages_ns_per_particle"].items()) + ")"
         out.append(rec)
-        print(f"numpy bootstrap N={n:>8}: {dt * 1e3:9.3f} ms/step  {dt / n * 1e9:8.1f} ns/particle-step")
+        print(line)
     meta = {
         "resampler": RESAMPLER,
         "numpy": np.__version__,
