@@ -70,6 +70,21 @@ unsafe fn full_block_avx2(x: &[f32; SCAN_BLOCK], out: &mut [f32; SCAN_BLOCK]) ->
     full_block(x, out)
 }
 
+/// The inclusive Hillis-Steele scan of the 256 thread totals, as the
+/// workgroup runs it: at offset `o = 1, 2, 4, ...`, every thread `t >= o`
+/// adds the value thread `t - o` held before the step.
+#[inline(always)]
+fn hillis_steele(v: &mut [f32; SCAN_THREADS]) {
+    let mut o = 1;
+    while o < SCAN_THREADS {
+        let old = *v;
+        for t in o..SCAN_THREADS {
+            v[t] += old[t - o];
+        }
+        o <<= 1;
+    }
+}
+
 /// [`block`] of a whole block: the same additions and `min`s, thread
 /// totals and partial sums kept word-major (`a[k][t]`) so that each step
 /// runs over all 256 threads at once.
@@ -83,14 +98,7 @@ fn full_block(x: &[f32; SCAN_BLOCK], out: &mut [f32; SCAN_BLOCK]) -> f32 {
         a[3][t] = a[2][t] + c[3];
     }
     let mut v = a[SCAN_PER_THREAD - 1];
-    let mut o = 1;
-    while o < SCAN_THREADS {
-        let old = v;
-        for t in o..SCAN_THREADS {
-            v[t] += old[t - o];
-        }
-        o <<= 1;
-    }
+    hillis_steele(&mut v);
     for (t, y) in out.chunks_exact_mut(SCAN_PER_THREAD).enumerate() {
         let e = if t > 0 { v[t - 1] } else { 0.0 };
         for (k, yk) in y.iter_mut().enumerate() {
@@ -177,8 +185,9 @@ mod tests {
     use super::*;
 
     /// The shader's block scan written thread by thread, as the module docs
-    /// give it (any length up to a block, zeros past the end): the
-    /// reference [`block`] is checked against.
+    /// give it (any length up to a block, zeros past the end; the thread
+    /// totals' Hillis-Steele step shared): the reference [`block`] is
+    /// checked against.
     fn reference_block(x: &[f32], out: &mut [f32]) -> f32 {
         let mut a = [[0.0f32; SCAN_PER_THREAD]; SCAN_THREADS];
         let mut v = [0.0f32; SCAN_THREADS];
@@ -191,14 +200,7 @@ mod tests {
             }
             *vt = acc;
         }
-        let mut o = 1;
-        while o < SCAN_THREADS {
-            let old = v;
-            for t in o..SCAN_THREADS {
-                v[t] += old[t - o];
-            }
-            o <<= 1;
-        }
+        hillis_steele(&mut v);
         for (j, y) in out.iter_mut().enumerate() {
             let (t, k) = (j / SCAN_PER_THREAD, j % SCAN_PER_THREAD);
             let e = if t > 0 { v[t - 1] } else { 0.0 };
