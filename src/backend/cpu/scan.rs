@@ -90,6 +90,8 @@ fn hillis_steele(v: &mut [f32; SCAN_THREADS]) {
 /// runs over all 256 threads at once.
 #[inline(always)]
 fn full_block(x: &[f32; SCAN_BLOCK], out: &mut [f32; SCAN_BLOCK]) -> f32 {
+    // the four partial sums below are written out for four elements a thread
+    const _: () = assert!(SCAN_PER_THREAD == 4);
     let mut a = [[0.0f32; SCAN_THREADS]; SCAN_PER_THREAD];
     for (t, c) in x.chunks_exact(SCAN_PER_THREAD).enumerate() {
         a[0][t] = c[0];
