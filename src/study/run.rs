@@ -120,7 +120,7 @@ impl Default for RunSpec {
 }
 
 /// The names `--filter` accepts.
-pub const FILTER_NAMES: [&str; 8] = [
+pub const FILTER_NAMES: [&str; 9] = [
     "ekf",
     "ukf",
     "eskf",
@@ -129,6 +129,7 @@ pub const FILTER_NAMES: [&str; 8] = [
     "mcl",
     "auxiliary",
     "mapr",
+    "rbpf",
 ];
 
 /// The initial state of a run.
@@ -387,6 +388,9 @@ pub fn finish_run(log: &MissionLog, spec: &RunSpec, done: FinishedRun<'_>) -> Re
         counts.insert("pf_injected".into(), ps.injected);
         counts.insert("pf_replaced".into(), ps.replaced);
         counts.insert("pf_all_zero".into(), ps.all_zero);
+        if ps.progressive > 0 {
+            counts.insert("pf_progressive".into(), ps.progressive);
+        }
     }
     counts.insert(
         "nonfinite_samples".into(),

@@ -14,6 +14,10 @@
 //! |---|---|---|
 //! | store | [`store`] | structure-of-arrays population, 10- or 16-state |
 //! | propagate | [`propagate`] | a batch of IMU samples per particle, process noise |
+//! | rbpf_propagate | [`rbpf_propagate`] | the Rao-Blackwellised filter's prediction: attitude drawn, per-particle Kalman prediction |
+//! | rbpf_update | [`rbpf_update`] | per-particle Kalman updates (DVL, fix, depth, pseudo-ranges), innovation likelihoods |
+//! | kf, kf_store | [`kf`], [`kf_store`] | the per-particle Kalman filter (packed covariance, Joseph update) and its store |
+//! | rbpf_kernel | [`rbpf_kernel`] | Liu-West move of the Rao-Blackwellised filter's attitudes and gyro biases |
 //! | weight | [`weight`] | log-likelihood of each measurement type, added to the log-weights |
 //! | normalize | [`normalize`] | log-weights to normalised weights (max, exp, sum) |
 //! | resample | [`resample`] | ancestors by the schemes of (73), from Philox uniforms |
@@ -32,9 +36,14 @@ pub mod expfix;
 pub mod gather;
 pub mod inject;
 pub mod jitter;
+pub mod kf;
+pub mod kf_store;
 pub mod mapr;
 pub mod normalize;
 pub mod propagate;
+pub mod rbpf_kernel;
+pub mod rbpf_propagate;
+pub mod rbpf_update;
 pub mod reduce;
 pub mod regularize;
 pub mod resample;

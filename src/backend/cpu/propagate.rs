@@ -177,17 +177,24 @@ pub fn propagate_particle(
 
 /// Lane `l` of a block as the scalar kinematic state.
 #[derive(Clone, Copy)]
-struct Kin {
-    v: [f32; 3],
-    p: [f32; 3],
-    q: [f32; 4],
+pub(crate) struct Kin {
+    pub(crate) v: [f32; 3],
+    pub(crate) p: [f32; 3],
+    pub(crate) q: [f32; 4],
 }
 
 /// One IMU step of one particle, steps 1-4 of the module docs: `f` and `w`
 /// are the specific force and rate with bias and noise applied, `r0` is
 /// `R(q0)` and becomes `R(q1)`.
 #[inline(always)]
-fn step_kinematics(k: &mut Kin, r0: &mut [[f32; 3]; 3], f: [f32; 3], w: [f32; 3], dt: f32, g: f32) {
+pub(crate) fn step_kinematics(
+    k: &mut Kin,
+    r0: &mut [[f32; 3]; 3],
+    f: [f32; 3],
+    w: [f32; 3],
+    dt: f32,
+    g: f32,
+) {
     let (v, p, q) = (k.v, k.p, k.q);
     // 1. attitude
     let th = [w[0] * dt, w[1] * dt, w[2] * dt];
@@ -267,7 +274,7 @@ fn add_walk<const L: usize>(
 /// step `step`: `na` = stream `PROPAGATE_A`'s two Box-Muller pairs (accel
 /// x, y, z, gyro x), `nb[0..2]` = one pair of `PROPAGATE_B` (gyro y, z).
 #[inline(always)]
-fn imu_normals<const L: usize>(
+pub(crate) fn imu_normals<const L: usize>(
     key: &RngKey,
     first: u32,
     step: u32,
@@ -289,7 +296,7 @@ fn imu_normals<const L: usize>(
 /// noise stage about 6% faster than a loop per pair on a Zen 2; the same
 /// bits).
 #[inline(always)]
-fn six_normals<const L: usize>(
+pub(crate) fn six_normals<const L: usize>(
     key: &RngKey,
     first: u32,
     step: u32,

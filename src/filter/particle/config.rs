@@ -33,6 +33,15 @@
 //! rho_max = 0.5
 //! beta = 0.1
 //! resample_below = 0.02      # full regularised resampling below this N_eff / N
+//! [rbpf]
+//! gyro_bias = true           # the particles carry a gyro bias
+//! accel_bias = true          # the Kalman part carries the accelerometer bias
+//! attitude_noise_scale = 1.0 # x the gyro noise of the attitude dynamics
+//! gyro_bias_walk_scale = 1.0 # x [process] gyro_bias_random_walk
+//! kernel_bandwidth = 0.2     # Liu-West move of attitude and gyro bias after resampling
+//! progressive_ess = 0.3      # compass progressive correction below this N_eff / N
+//! progressive_stages = 6
+//! progressive_bandwidth = 0.5
 //! ```
 
 use std::fmt;
@@ -155,6 +164,61 @@ impl Default for MaprParams {
     }
 }
 
+/// The Rao-Blackwellised filter's parameters (`[particle.rbpf]`; see
+/// [`crate::filter::particle::rbpf`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RbpfParams {
+    /// The particles carry a gyro bias (rad/s, body), drawn at the start from
+    /// `[initial] sigma_gyro_bias`, moved by a random walk (`[process]
+    /// gyro_bias_random_walk` x `gyro_bias_walk_scale`) and by the kernel.
+    /// Default true.
+    pub gyro_bias: bool,
+    /// The Kalman part carries the accelerometer bias (m/s^2, body), with
+    /// `[initial] sigma_accel_bias` and `[process] accel_bias_random_walk`.
+    /// Default true.
+    pub accel_bias: bool,
+    /// Multiplies the gyro noise (`[imu] sigma_gyro` x `[process]
+    /// gyro_scale`) of the particles' attitude dynamics. Default 1.
+    pub attitude_noise_scale: f64,
+    /// Multiplies `[process] gyro_bias_random_walk` for the particles' gyro
+    /// bias. Default 1.
+    pub gyro_bias_walk_scale: f64,
+    /// Bandwidth `h` of the Liu-West kernel move of the particle part
+    /// (attitude, gyro bias) after every resampling (`e <- sqrt(1 - h^2) e +
+    /// h L eps`, `L L^T` their weighted covariance before resampling). 0
+    /// moves none. Default 0.2.
+    pub kernel_bandwidth: f64,
+    /// Progressive correction of compass updates (Musso, Oudjane & Le Gland
+    /// 2001): when the compass would leave `N_eff` below `progressive_ess
+    /// N`, its likelihood is applied in stages, each as large as keeps
+    /// `N_eff >= progressive_ess N`, with a resampling and a kernel move
+    /// between stages. Default 0.3; 0 disables.
+    pub progressive_ess: f64,
+    /// At most this many stages per compass update (the last takes the
+    /// rest of the likelihood). Default 6 (a stage takes two step-counter
+    /// values of the update's 16).
+    pub progressive_stages: u32,
+    /// Bandwidth `h` of the kernel move between progressive stages.
+    /// Default 0.5.
+    pub progressive_bandwidth: f64,
+}
+
+impl Default for RbpfParams {
+    fn default() -> Self {
+        RbpfParams {
+            gyro_bias: true,
+            accel_bias: true,
+            attitude_noise_scale: 1.0,
+            gyro_bias_walk_scale: 1.0,
+            kernel_bandwidth: 0.2,
+            progressive_ess: 0.3,
+            progressive_stages: 6,
+            progressive_bandwidth: 0.5,
+        }
+    }
+}
+
 fn zero_roughening() -> ErrorSigmas {
     ErrorSigmas::ZERO
 }
@@ -199,6 +263,8 @@ pub struct ParticleConfig {
     pub compass_injection: bool,
     /// MAPR.
     pub mapr: MaprParams,
+    /// The Rao-Blackwellised filter.
+    pub rbpf: RbpfParams,
     /// The filter's index in the Philox key ([`crate::rng::philox_key`]).
     /// Default 0.
     pub filter_index: u32,
@@ -221,6 +287,7 @@ impl Default for ParticleConfig {
             mcl_fraction: 0.05,
             compass_injection: true,
             mapr: MaprParams::default(),
+            rbpf: RbpfParams::default(),
             filter_index: 0,
         }
     }
@@ -311,6 +378,31 @@ impl ParticleConfig {
             (0.0..=1.0).contains(&m.beta),
             "0 ..= 1",
         )?;
+        let r = &self.rbpf;
+        for (k, x) in [
+            ("attitude_noise_scale", r.attitude_noise_scale),
+            ("gyro_bias_walk_scale", r.gyro_bias_walk_scale),
+        ] {
+            check(&format!("particle.rbpf.{k}"), x, x >= 0.0, ">= 0")?;
+        }
+        for (k, x) in [
+            ("kernel_bandwidth", r.kernel_bandwidth),
+            ("progressive_bandwidth", r.progressive_bandwidth),
+            ("progressive_ess", r.progressive_ess),
+        ] {
+            check(
+                &format!("particle.rbpf.{k}"),
+                x,
+                (0.0..1.0).contains(&x),
+                "0 <= x < 1",
+            )?;
+        }
+        if r.progressive_stages > 6 {
+            return Err(Error::param(
+                "particle.rbpf.progressive_stages",
+                format!("got {}; expected 0 ..= 6", r.progressive_stages),
+            ));
+        }
         Ok(())
     }
 
@@ -324,7 +416,7 @@ impl ParticleConfig {
 }
 
 /// The particle filters: `bootstrap`, `regularized`, `mcl`, `auxiliary`,
-/// `mapr` (CLI `--filter`).
+/// `mapr`, `rbpf` (CLI `--filter`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ParticleKind {
@@ -338,16 +430,19 @@ pub enum ParticleKind {
     Auxiliary,
     /// Measurement Assisted Partial Resampling (reconstruction, SPEC).
     Mapr,
+    /// Rao-Blackwellised (marginalised) particle filter, 5.3.5, (78)-(79).
+    Rbpf,
 }
 
 impl ParticleKind {
     /// Every kind.
-    pub const ALL: [ParticleKind; 5] = [
+    pub const ALL: [ParticleKind; 6] = [
         ParticleKind::Bootstrap,
         ParticleKind::Regularized,
         ParticleKind::Mcl,
         ParticleKind::Auxiliary,
         ParticleKind::Mapr,
+        ParticleKind::Rbpf,
     ];
 
     /// The name the CLI and summaries use.
@@ -358,6 +453,7 @@ impl ParticleKind {
             ParticleKind::Mcl => "mcl",
             ParticleKind::Auxiliary => "auxiliary",
             ParticleKind::Mapr => "mapr",
+            ParticleKind::Rbpf => "rbpf",
         }
     }
 }
@@ -372,7 +468,7 @@ impl FromStr for ParticleKind {
     type Err = Error;
 
     /// `bootstrap`, `regularized` (or `regularised`), `mcl`, `auxiliary`,
-    /// `mapr`.
+    /// `mapr`, `rbpf`.
     fn from_str(s: &str) -> Result<Self> {
         if s == "regularised" {
             return Ok(ParticleKind::Regularized);
@@ -383,7 +479,9 @@ impl FromStr for ParticleKind {
             .ok_or_else(|| {
                 Error::param(
                     "filter",
-                    format!("got `{s}`; expected bootstrap, regularized, mcl, auxiliary or mapr"),
+                    format!(
+                        "got `{s}`; expected bootstrap, regularized, mcl, auxiliary, mapr or rbpf"
+                    ),
                 )
             })
     }

@@ -21,8 +21,10 @@ use super::setup::ParticleSetup;
 use crate::backend::cpu::estimate::{argmax, ess, weighted_moments, Moments};
 use crate::backend::cpu::gather::gather;
 use crate::backend::cpu::jitter::{h_opt, jitter, Kernel};
+use crate::backend::cpu::kf_store::KfStore;
 use crate::backend::cpu::normalize::normalize;
 use crate::backend::cpu::propagate::{propagate, ImuStep, PropagateParams};
+use crate::backend::cpu::rbpf_propagate::{rbpf_propagate, RbpfPropagateParams};
 use crate::backend::cpu::regularize::KernelScales;
 use crate::backend::cpu::resample::{resample, ResampleParams, ResampleScratch};
 use crate::backend::cpu::store::{Particles, ParticlesBits, IBA, IBG, IP, IQ, IV};
@@ -51,6 +53,10 @@ pub struct ParticleStats {
     pub replaced: u64,
     /// Updates where every weight underflowed.
     pub all_zero: u64,
+    /// Intermediate stages of a progressive correction (Rao-Blackwellised
+    /// filter's compass updates, [`super::rbpf`]).
+    #[serde(default)]
+    pub progressive: u64,
     /// The smallest N_eff seen after an update.
     pub min_ess: Option<f32>,
     /// N_eff after the latest update.
@@ -95,6 +101,71 @@ pub struct ParticleCore {
     pub scratch: ResampleScratch,
     /// Ancestor buffer.
     pub ancestors: Vec<u32>,
+    /// Rao-Blackwellised filter: each particle's Kalman covariance (the
+    /// means are in `p`'s velocity, position and accelerometer-bias slots),
+    /// and its ping-pong store.
+    pub kf: Option<(KfStore, KfStore)>,
+}
+
+/// The error-space covariance (`n_err x n_err`, row-major, over `[dv, dp,
+/// dtheta (, db_g, db_a)]`) of an initial population: `init`'s covariance
+/// in the blocks `v, p, theta` and `[initial]`'s bias sigmas in the bias
+/// blocks (16-state model), each block only where `blocks` (in that order)
+/// says so, zero elsewhere.
+pub fn initial_error_covariance(
+    model: crate::backend::cpu::store::StateModel,
+    init: &InitialState,
+    fcfg: &FilterConfig,
+    blocks: [bool; 5],
+) -> Vec<f32> {
+    let n_err = model.n_err();
+    let mut cov = vec![0.0f32; n_err * n_err];
+    for a in 0..9 {
+        for b in 0..9 {
+            if blocks[a / 3] && blocks[b / 3] {
+                cov[a * n_err + b] = init.cov[(a, b)] as f32;
+            }
+        }
+    }
+    if model.has_bias() {
+        let si = &fcfg.initial;
+        for k in 0..3 {
+            if blocks[3] {
+                cov[(9 + k) * n_err + 9 + k] = (si.sigma_gyro_bias * si.sigma_gyro_bias) as f32;
+            }
+            if blocks[4] {
+                cov[(12 + k) * n_err + 12 + k] = (si.sigma_accel_bias * si.sigma_accel_bias) as f32;
+            }
+        }
+    }
+    cov
+}
+
+/// `n` particles at `init`'s velocity and attitude (position offsets zero,
+/// biases zero) spread by the jitter stage at step 0 with the error
+/// covariance `cov` (see [`initial_error_covariance`]).
+pub fn spread_population(
+    model: crate::backend::cpu::store::StateModel,
+    n: usize,
+    init: &InitialState,
+    cov: &[f32],
+    key: &RngKey,
+) -> Particles {
+    let mut p = Particles::zeros(model, n);
+    let q = crate::attitude::quat_normalize(&init.q);
+    let mut s0 = [0.0f32; 16];
+    for k in 0..3 {
+        s0[IV + k] = init.vel[k] as f32;
+    }
+    for k in 0..4 {
+        s0[IQ + k] = q[k] as f32;
+    }
+    for i in 0..n {
+        p.set(i, &s0);
+    }
+    let kernel = Kernel::from_covariance(cov, model.n_err(), 1.0, &[]);
+    jitter(&mut p, None, &kernel, key, 0);
+    p
 }
 
 /// The serialisable dynamic state (snapshot payload).
@@ -115,6 +186,9 @@ pub struct CoreState {
     /// Reference moves decided at estimates and not yet applied.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     shifts: Vec<[u32; 3]>,
+    /// Rao-Blackwellised filter: the Kalman covariances' bits.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    kf: Option<Vec<u32>>,
 }
 
 fn bits(v: &[f32]) -> Vec<u32> {
@@ -140,40 +214,20 @@ impl ParticleCore {
         pcfg.validate()?;
         init.validate()?;
         let setup = ParticleSetup::new(meta, fcfg)?;
-        let model = pcfg.model;
         let n = pcfg.particles;
         let key = RngKey {
             seed,
             filter: pcfg.filter_index,
         };
-        let mut p = Particles::zeros(model, n);
-        let q = crate::attitude::quat_normalize(&init.q);
-        let mut s0 = [0.0f32; 16];
-        for k in 0..3 {
-            s0[IV + k] = init.vel[k] as f32;
-        }
-        for k in 0..4 {
-            s0[IQ + k] = q[k] as f32;
-        }
-        for i in 0..n {
-            p.set(i, &s0);
-        }
-        let n_err = model.n_err();
-        let mut cov = vec![0.0f32; n_err * n_err];
-        for a in 0..9 {
-            for b in 0..9 {
-                cov[a * n_err + b] = init.cov[(a, b)] as f32;
-            }
-        }
-        if model.has_bias() {
-            let si = &fcfg.initial;
-            for k in 0..3 {
-                cov[(9 + k) * n_err + 9 + k] = (si.sigma_gyro_bias * si.sigma_gyro_bias) as f32;
-                cov[(12 + k) * n_err + 12 + k] = (si.sigma_accel_bias * si.sigma_accel_bias) as f32;
-            }
-        }
-        let kernel = Kernel::from_covariance(&cov, n_err, 1.0, &[]);
-        jitter(&mut p, None, &kernel, &key, 0);
+        let (p, kf) = if kind == ParticleKind::Rbpf {
+            let (p, kf) = super::rbpf::initial_population(pcfg, fcfg, init, &key);
+            let spare = KfStore::filled(n, &[0.0; crate::backend::cpu::kf::NSYM]);
+            (p, Some((kf, spare)))
+        } else {
+            let cov = initial_error_covariance(pcfg.model, init, fcfg, [true; 5]);
+            (spread_population(pcfg.model, n, init, &cov, &key), None)
+        };
+        let model = p.model();
         let lw = -(n as f32).ln();
         let mut core = ParticleCore {
             kind,
@@ -193,6 +247,7 @@ impl ParticleCore {
             pending: Vec::new(),
             scratch: ResampleScratch::default(),
             ancestors: vec![0; n],
+            kf,
         };
         core.set_anchor();
         Ok(core)
@@ -236,10 +291,19 @@ impl ParticleCore {
     /// Propagate the population through an IMU batch (one kernel call).
     pub fn predict_batch(&mut self, batch: &[(ImuRow, f64)]) -> Result<()> {
         let first = self.step.wrapping_add(1);
-        let steps = self.setup.imu_steps(batch, first, &mut self.stats)?;
+        let mut steps = self.setup.imu_steps(batch, first, &mut self.stats)?;
         self.step = self.step.wrapping_add(steps.len() as u32);
-        let prm = self.propagate_params(true);
-        propagate(&mut self.p, &steps, &prm);
+        if let Some((kf, _)) = self.kf.as_mut() {
+            super::rbpf::adjust_steps(&mut steps, &self.pcfg.rbpf);
+            let prm = RbpfPropagateParams {
+                key: self.key,
+                g: self.setup.g as f32,
+            };
+            rbpf_propagate(&mut self.p, kf, &steps, &prm);
+        } else {
+            let prm = self.propagate_params(true);
+            propagate(&mut self.p, &steps, &prm);
+        }
         self.t += batch.iter().map(|(_, dt)| dt).sum::<f64>();
         self.stats.predictions += batch.len() as u64;
         if self.kind == ParticleKind::Auxiliary {
@@ -314,6 +378,10 @@ impl ParticleCore {
         )?;
         gather(&self.p, &self.ancestors, &mut self.spare)?;
         std::mem::swap(&mut self.p, &mut self.spare);
+        if let Some((kf, spare)) = self.kf.as_mut() {
+            KfStore::gather(kf, &self.ancestors, spare)?;
+            std::mem::swap(kf, spare);
+        }
         let n = self.n() as f32;
         self.w.fill(1.0 / n);
         self.logw.fill(-n.ln());
@@ -398,7 +466,10 @@ impl ParticleCore {
 
     /// The estimate: weighted mean and covariance (see [`Moments`]).
     pub fn estimate(&self) -> Estimate {
-        let m = self.moments_with(&self.w);
+        let mut m = self.moments_with(&self.w);
+        if let Some((kf, _)) = &self.kf {
+            super::rbpf::add_kalman_covariance(&mut m, &kf.weighted_mean(&self.w));
+        }
         let n_err = m.n_err;
         let c = |a: usize, b: usize| f64::from(m.cov[a * n_err + b]);
         let cov9 = SMatrix::<f64, 9, 9>::from_fn(c);
@@ -450,6 +521,7 @@ impl ParticleCore {
             anchor: self.anchor.as_ref().map(|(p, l)| (p.to_bits(), bits(l))),
             pending: self.pending.iter().map(|s| bytemuck::cast(*s)).collect(),
             shifts: shifts.iter().map(|d| d.map(f32::to_bits)).collect(),
+            kf: self.kf.as_ref().map(|(k, _)| k.to_bits()),
         }
     }
 
@@ -494,6 +566,20 @@ impl ParticleCore {
             None => None,
         };
         self.pending = s.pending.iter().map(|b| bytemuck::cast(*b)).collect();
+        self.kf = match (&s.kf, self.kind) {
+            (Some(bits), ParticleKind::Rbpf) => {
+                let n = self.p.len();
+                let spare = KfStore::filled(n, &[0.0; crate::backend::cpu::kf::NSYM]);
+                Some((KfStore::from_bits(n, bits)?, spare))
+            }
+            (None, ParticleKind::Rbpf) => {
+                return Err(Error::param(
+                    "snapshot",
+                    "an `rbpf` snapshot without its Kalman covariances",
+                ))
+            }
+            _ => None,
+        };
         Ok(s.shifts.iter().map(|d| d.map(f32::from_bits)).collect())
     }
 }

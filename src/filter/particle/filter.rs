@@ -21,7 +21,7 @@
 
 use super::config::{ParticleConfig, ParticleKind};
 use super::core::{CoreState, ParticleCore, ParticleStats};
-use super::{auxiliary, bootstrap, mapr, mcl, regularized};
+use super::{auxiliary, bootstrap, mapr, mcl, rbpf, regularized};
 use std::sync::Mutex;
 
 use crate::backend::cpu::reduce::position_mean;
@@ -149,11 +149,16 @@ impl ParticleFilter {
             Err(reason) => return Ok(UpdateOutcome::Skipped { sensor, reason }),
         };
         let base = core.begin_update();
-        let staged = if core.kind == ParticleKind::Auxiliary {
-            auxiliary::update(core, &inp)?
-        } else {
-            core.weigh(&inp);
-            None
+        let staged = match core.kind {
+            ParticleKind::Auxiliary => auxiliary::update(core, &inp)?,
+            ParticleKind::Rbpf => {
+                rbpf::weigh(core, &inp);
+                None
+            }
+            _ => {
+                core.weigh(&inp);
+                None
+            }
         };
         let (ess, degenerate, all_zero) = match staged {
             Some(x) => x,
@@ -168,6 +173,7 @@ impl ParticleFilter {
             ParticleKind::Mapr => {
                 mapr::after_weight(core, ess, degenerate, all_zero, pin.as_ref())?
             }
+            ParticleKind::Rbpf => rbpf::after_weight(core, ess, degenerate)?,
         }
         core.end_update(base);
         core.set_anchor();

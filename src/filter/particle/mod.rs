@@ -26,10 +26,13 @@ pub mod filter;
 pub mod gpu;
 pub mod mapr;
 pub mod mcl;
+pub mod rbpf;
 pub mod regularized;
 pub mod setup;
 
-pub use config::{ErrorSigmas, MaprParams, ParticleConfig, ParticleKind, ResamplePolicy};
+pub use config::{
+    ErrorSigmas, MaprParams, ParticleConfig, ParticleKind, RbpfParams, ResamplePolicy,
+};
 pub use core::ParticleStats;
 pub use filter::ParticleFilter;
 #[cfg(feature = "gpu")]

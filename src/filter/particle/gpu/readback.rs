@@ -34,6 +34,7 @@ impl DeviceCounters {
             injected: u64::from(self.injected),
             replaced: u64::from(self.replaced),
             all_zero: u64::from(self.all_zero),
+            progressive: 0,
             min_ess: None,
             last_ess: last_ess.map(|x| x as f32),
         }

@@ -1,0 +1,309 @@
+//! The Rao-Blackwellised (marginalised) particle filter, the chapter's 5.3.5
+//! (78)-(79), in the form of Schon, Gustafsson & Nordlund (2005,
+//! "Marginalized particle filters for mixed linear/nonlinear state-space
+//! models"): the particles carry the attitude and the gyro bias (the
+//! nonlinear part); each particle carries a Kalman filter over the states
+//! that are linear and Gaussian given its attitude path, `x_l = [v_body,
+//! p_ned, b_a]` with `v_dot = f - b_a + R^T g - omega x v`, `p_dot = R v`.
+//!
+//! | step | what | where |
+//! |---|---|---|
+//! | predict | gyro noise and bias walk drawn, attitude and Kalman prediction | [`crate::backend::cpu::rbpf_propagate`] |
+//! | DVL, GPS fix, depth, pseudo-ranges | each particle's Kalman update; weight x= the innovation likelihood | [`crate::backend::cpu::rbpf_update`] |
+//! | compass | weight x= the compass likelihood of the attitude (the bootstrap's), in progressive stages when it would collapse the weights | [`crate::backend::cpu::weight`], [`compass_update`] |
+//! | resample | when `N_eff < ess_threshold N`, particles and covariances together | [`crate::backend::cpu::kf_store`] |
+//! | kernel | Liu-West move of the attitudes and gyro biases after every resampling and between progressive stages | [`crate::backend::cpu::rbpf_kernel`] |
+//!
+//! The model, and where it is approximated:
+//! - Attitude dynamics: the particles draw the gyro noise and integrate
+//!   `omega_imu - b_g + n_g` with the bootstrap's kinematic step; the drawn
+//!   `omega` enters `omega x v`, so the velocity dynamics are exactly linear
+//!   given the particle (no term uses the measured rate). The accelerometer
+//!   noise is not drawn but is the Kalman filter's process noise. The
+//!   nonlinear state's dynamics do not depend on the linear states, so Schon
+//!   et al.'s second Kalman update (the nonlinear dynamics as a measurement
+//!   of the linear states) is empty.
+//! - The gyro bias is a near-static parameter seen only through the attitude
+//!   drift the compass observes. Carried by the particles it would collapse
+//!   onto a few values (with the initial 0.02 rad/s spread and 300
+//!   particles, the survivors are 5 mrad/s off within a second), so it gets
+//!   a random walk (`[process] gyro_bias_random_walk` x
+//!   `gyro_bias_walk_scale`) and, with the attitude, a Liu-West kernel move
+//!   after every resampling (`kernel_bandwidth`), which keeps the mean and
+//!   covariance (and the attitude-bias correlation) of the weighted cloud: a
+//!   regularisation, (74), of the particle part. Giving each particle a
+//!   Kalman filter of the bias, measured by its own drawn rates (exact given
+//!   the path), was tried first: each particle then commits to the bias of
+//!   its first step, and the compass must select among 3-D bias draws as
+//!   before (1.7 m on the quick mission, case 1, N = 300).
+//! - Discretisation: the Kalman prediction is the exact Jacobian of the
+//!   propagation's Heun/trapezoid step (second order in `dt`), with the
+//!   accelerometer noise entering as the step's mean force.
+//! - Pseudo-ranges are linearised per particle at its Kalman mean
+//!   (residuals there, line-of-sight rows from the host's linearisation about
+//!   `p_ref`); DVL, fix and depth are linear.
+//! - Compass: a prior much wider than the compass (the initial 20 mrad
+//!   against 1-2 mrad) leaves one particle after the first update, off by
+//!   several mrad, and only the gyro noise would move the cloud back (a
+//!   minute of 2-3 mrad yaw error seen without it). The compass is
+//!   therefore applied by progressive correction (Musso, Oudjane & Le Gland
+//!   2001): in stages `lambda_1 + .. = 1` of its log-likelihood, each the
+//!   largest that keeps `N_eff >= progressive_ess N`, with a resampling and
+//!   a Liu-West kernel move of the attitudes (which keeps their mean and
+//!   covariance, not the exact intermediate posterior) between stages. The
+//!   moved particles keep their Kalman parts.
+//! - The initial attitude is drawn with the diagonal of the initial
+//!   attitude covariance when its full factor does not exist (the blocks
+//!   the Kalman filters hold are zero in the particles' spread).
+//! - Everything in f32 (the GPU's precision), with the Joseph-form update
+//!   and the packed symmetric covariance of [`crate::backend::cpu::kf`].
+//!
+//! The estimate is the mixture's: the weighted mean of the particles'
+//! Kalman means and attitudes, the covariance of the means plus the
+//! weighted mean of the Kalman covariances.
+
+use super::config::RbpfParams;
+use super::core::{initial_error_covariance, spread_population, ParticleCore};
+use crate::backend::cpu::estimate::Moments;
+use crate::backend::cpu::estimate::{ess, tree_max};
+use crate::backend::cpu::kf::{sym, ScalarObs, LB, LP, LV, NL, NSYM};
+use crate::backend::cpu::kf_store::KfStore;
+use crate::backend::cpu::normalize::normalize;
+use crate::backend::cpu::propagate::ImuStep;
+use crate::backend::cpu::rbpf_kernel::{rbpf_kernel, RbpfKernel, KMAX};
+use crate::backend::cpu::rbpf_update::{helmert, rbpf_update, PseudorangeRows, RbpfObs};
+use crate::backend::cpu::store::{Particles, StateModel, IBG, IQ};
+use crate::backend::cpu::weight::weight;
+use crate::backend::cpu::weight::WeightInput;
+use crate::backend::cpu::RngKey;
+use crate::filter::config::FilterConfig;
+use crate::filter::init::InitialState;
+use crate::Result;
+
+use super::config::ParticleConfig;
+
+/// The initial population: attitudes drawn from `init`'s attitude
+/// covariance and gyro biases from zero with `[initial] sigma_gyro_bias`;
+/// every particle's Kalman filter at `init`'s velocity and position with
+/// `init`'s covariance of them and the accelerometer bias at zero with
+/// `[initial] sigma_accel_bias` (the biases only when the filter carries
+/// them).
+pub fn initial_population(
+    pcfg: &ParticleConfig,
+    fcfg: &FilterConfig,
+    init: &InitialState,
+    key: &RngKey,
+) -> (Particles, KfStore) {
+    let r = &pcfg.rbpf;
+    let model = StateModel::Bias16;
+    let cov = initial_error_covariance(model, init, fcfg, [false, false, true, r.gyro_bias, false]);
+    let p = spread_population(model, pcfg.particles, init, &cov, key);
+    let mut p0 = [0.0f32; NSYM];
+    for a in 0..6 {
+        for b in a..6 {
+            p0[sym(a, b)] = init.cov[(a, b)] as f32;
+        }
+    }
+    if r.accel_bias {
+        let s = fcfg.initial.sigma_accel_bias;
+        for k in 0..3 {
+            p0[sym(LB + k, LB + k)] = (s * s) as f32;
+        }
+    }
+    (p, KfStore::filled(pcfg.particles, &p0))
+}
+
+/// The IMU steps' sigmas as the Rao-Blackwellised filter uses them: the
+/// gyro noise times `attitude_noise_scale`, the gyro-bias walk times
+/// `gyro_bias_walk_scale` (zero without the bias), the accelerometer-bias
+/// walk zero without that bias.
+pub fn adjust_steps(steps: &mut [ImuStep], r: &RbpfParams) {
+    for st in steps {
+        st.sigma[1] = (f64::from(st.sigma[1]) * r.attitude_noise_scale) as f32;
+        st.sigma[2] = if r.gyro_bias {
+            (f64::from(st.sigma[2]) * r.gyro_bias_walk_scale) as f32
+        } else {
+            0.0
+        };
+        if !r.accel_bias {
+            st.sigma[3] = 0.0;
+        }
+    }
+}
+
+/// Add the weighted mean of the Kalman covariances of `[v, p, b_a]` to the
+/// moments' 15-state error covariance `[v, p, theta, b_g, b_a]` (the
+/// mixture's covariance; see the module docs).
+pub fn add_kalman_covariance(m: &mut Moments, mean_p: &[f32; NSYM]) {
+    let n = m.n_err;
+    let err = |a: usize| if a >= LB { 12 + a - LB } else { a };
+    for a in 0..NL {
+        for b in 0..NL {
+            m.cov[err(a) * n + err(b)] += mean_p[sym(a, b)];
+        }
+    }
+}
+
+/// The measurement as rows of the Kalman part; `None` for the compass,
+/// which weighs the attitude.
+pub fn observation(inp: &WeightInput) -> Option<RbpfObs> {
+    let row = |off: usize, h: [f32; 3], z: f32, inv_var: f32| ScalarObs {
+        off,
+        h,
+        z,
+        r: 1.0 / inv_var,
+    };
+    const E: [[f32; 3]; 3] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    Some(match inp {
+        WeightInput::Compass(_) => return None,
+        WeightInput::Dvl(d) => {
+            let m = d.geom.matrix();
+            RbpfObs::Rows(
+                (0..4)
+                    .map(|i| {
+                        let h = [0, 1, 2].map(|j| m[(i, j)] as f32);
+                        row(LV, h, d.beams[i], d.inv_var)
+                    })
+                    .collect(),
+            )
+        }
+        WeightInput::Fix(f) => RbpfObs::Rows(
+            (0..3)
+                .map(|k| row(LP, E[k], f.z_rel[k], f.inv_var[k]))
+                .collect(),
+        ),
+        WeightInput::Depth(d) => RbpfObs::Rows(vec![row(LP, E[2], d.z_rel, d.inv_var)]),
+        WeightInput::Pseudorange(pr) => {
+            let u = helmert(pr.sats.len());
+            let rows = u
+                .iter()
+                .map(|uk| {
+                    [0, 1, 2].map(|j| {
+                        uk.iter()
+                            .zip(&pr.sats)
+                            .map(|(c, s)| c * f64::from(s.los_unit[j]))
+                            .sum::<f64>() as f32
+                    })
+                })
+                .collect();
+            RbpfObs::Pseudoranges(PseudorangeRows {
+                sats: pr.sats.clone(),
+                helmert: u
+                    .iter()
+                    .map(|r| r.iter().map(|&x| x as f32).collect())
+                    .collect(),
+                rows,
+                var: 1.0 / pr.inv_var,
+            })
+        }
+    })
+}
+
+/// Weigh the population by the measurement: the Kalman updates and their
+/// innovation likelihoods, or the compass likelihood of the attitudes.
+pub fn weigh(core: &mut ParticleCore, inp: &WeightInput) {
+    match (observation(inp), core.kf.as_mut()) {
+        (Some(obs), Some((kf, _))) => rbpf_update(&mut core.p, kf, &mut core.logw, &obs),
+        _ => compass_update(core, inp),
+    }
+}
+
+/// N_eff (70) of the log-weights `logw + lambda ll` (f32, tree sums).
+fn ess_tempered(logw: &[f32], ll: &[f32], lambda: f32) -> f32 {
+    let x: Vec<f32> = logw.iter().zip(ll).map(|(a, b)| a + lambda * b).collect();
+    let m = tree_max(&x);
+    if !m.is_finite() {
+        return 0.0;
+    }
+    let w: Vec<f32> = x.iter().map(|v| (v - m).exp()).collect();
+    ess(&w)
+}
+
+/// The largest `lambda` in `[0, left]` with `N_eff(logw + lambda ll) >=
+/// target` (bisection, 20 halvings; `left` when it keeps the target).
+fn tempering_step(logw: &[f32], ll: &[f32], left: f32, target: f32) -> f32 {
+    if ess_tempered(logw, ll, left) >= target {
+        return left;
+    }
+    let (mut lo, mut hi) = (0.0f32, left);
+    for _ in 0..20 {
+        let mid = 0.5 * (lo + hi);
+        if ess_tempered(logw, ll, mid) >= target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+/// The Liu-West kernel of bandwidth `h` for the particle part (attitude,
+/// and the gyro bias when carried) under the current weights.
+fn particle_kernel(core: &ParticleCore, h: f64) -> RbpfKernel {
+    let m = core.moments_with(&core.w);
+    let d = if core.pcfg.rbpf.gyro_bias { 6 } else { 3 };
+    let mut cov = [[0.0f32; KMAX]; KMAX];
+    for (a, row) in cov.iter_mut().enumerate().take(d) {
+        for (b, x) in row.iter_mut().enumerate().take(d) {
+            *x = m.cov[(6 + a) * m.n_err + 6 + b];
+        }
+    }
+    let q = [m.mean[IQ], m.mean[IQ + 1], m.mean[IQ + 2], m.mean[IQ + 3]];
+    let bg = [m.mean[IBG], m.mean[IBG + 1], m.mean[IBG + 2]];
+    RbpfKernel::new(d, q, bg, &cov, h as f32)
+}
+
+/// Resample (particles and covariances) and, with a positive bandwidth, move
+/// the attitudes by the kernel built from the moments before resampling.
+fn resample_and_move(core: &mut ParticleCore, h: f64) -> Result<()> {
+    let kernel = (h > 0.0).then(|| particle_kernel(core, h));
+    core.resample_all()?;
+    if let Some(k) = kernel {
+        let s = core.next_step();
+        rbpf_kernel(&mut core.p, &k, &core.key, s);
+    }
+    Ok(())
+}
+
+/// The compass update by progressive correction (see the module docs): the
+/// log-likelihood added in stages; between stages the weights are
+/// normalised, the population resampled and the attitudes moved. A stage's
+/// resampling and move take the update's next two step-counter values.
+pub fn compass_update(core: &mut ParticleCore, inp: &WeightInput) {
+    let r = core.pcfg.rbpf;
+    let n = core.n();
+    let target = (r.progressive_ess * n as f64) as f32;
+    let mut left = 1.0f32;
+    for stage in 0..r.progressive_stages.max(1) {
+        let mut ll = vec![0.0f32; n];
+        weight(&core.p, &mut ll, inp);
+        let last = stage + 1 >= r.progressive_stages || target <= 0.0;
+        let lambda = if last {
+            left
+        } else {
+            tempering_step(&core.logw, &ll, left, target)
+        };
+        for (w, l) in core.logw.iter_mut().zip(&ll) {
+            *w += lambda * l;
+        }
+        left -= lambda;
+        if last || left <= 0.0 {
+            return;
+        }
+        let _ = normalize(&mut core.logw, &mut core.w);
+        core.pstats.progressive += 1;
+        if resample_and_move(core, r.progressive_bandwidth).is_err() {
+            return;
+        }
+    }
+}
+
+/// The step after weighting: resample (particles and covariances) when the
+/// policy asks or the weights collapsed, with the attitude kernel when
+/// `kernel_bandwidth > 0`.
+pub fn after_weight(core: &mut ParticleCore, ess: f32, degenerate: bool) -> Result<()> {
+    if degenerate || core.wants_resample(ess) {
+        resample_and_move(core, core.pcfg.rbpf.kernel_bandwidth)?;
+    }
+    Ok(())
+}
