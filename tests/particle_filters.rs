@@ -204,7 +204,9 @@ fn snapshot_restore_resumes_bit_identically() {
 
 /// Every kind: a depth reading of 1e30 m makes every log-likelihood -inf
 /// (all weights underflow): no NaN, the event counted, and the filter goes
-/// on (10 more seconds of the mission, finite and within 5 m of truth).
+/// on (10 more seconds of the mission, finite and within 5 m of truth). The
+/// Rao-Blackwellised filter, whose particles' Kalman filters would take the
+/// reading, gates it instead: counted as a rejection.
 #[test]
 fn all_weights_underflowing_is_recovered_and_counted() {
     let log = mission(false, 1);
@@ -212,7 +214,15 @@ fn all_weights_underflowing_is_recovered_and_counted() {
         let f = filter(kind, 500, &log);
         let t0 = f.time();
         let mut nav = replay(Box::new(f), &log, t0 + 10.0);
-        let before = nav.filter_stats().degeneracy_events;
+        let count = |nav: &auvnav::filter::navigator::Navigator| {
+            let st = nav.filter_stats();
+            if kind == ParticleKind::Rbpf {
+                st.counts(auvnav::filter::api::SensorKind::Depth).rejected
+            } else {
+                st.degeneracy_events
+            }
+        };
+        let before = count(&nav);
         nav.push(SensorSample::Depth(DepthRow {
             t: t0 + 10.005,
             z: 1e30,
@@ -224,8 +234,11 @@ fn all_weights_underflowing_is_recovered_and_counted() {
         for s in rest.by_ref().take_while(|s| s.t() <= t0 + 10.02) {
             nav.push(s).unwrap();
         }
-        let after = nav.filter_stats().degeneracy_events;
-        assert!(after > before, "{kind}: no degeneracy event counted");
+        let after = count(&nav);
+        assert!(
+            after > before,
+            "{kind}: no degeneracy event (rejection) counted"
+        );
         let e = nav.estimate();
         assert!(
             e.pos
@@ -254,7 +267,10 @@ fn all_weights_underflowing_is_recovered_and_counted() {
 
 /// A GPS fix with a 1 mm sigma, 3 m from the population: N_eff collapses
 /// to about 1 (counted); MCL and MAPR draw positions from the fix and the
-/// estimate moves to within 0.5 m of it; no NaN for any kind.
+/// estimate moves to within 0.5 m of it; no NaN for any kind. The
+/// Rao-Blackwellised filter does not collapse (each particle's Kalman
+/// filter, 2 m of position sigma, takes the fix and every innovation is as
+/// likely) and moves to the fix too.
 #[test]
 fn neff_collapse_is_counted_and_injection_recovers() {
     let log = mission(false, 1);
@@ -271,7 +287,7 @@ fn neff_collapse_is_counted_and_injection_recovers() {
         let before = f.stats().degeneracy_events;
         f.update(&Measurement::GpsFix(&row)).unwrap();
         assert!(
-            f.stats().degeneracy_events > before,
+            kind == ParticleKind::Rbpf || f.stats().degeneracy_events > before,
             "{kind}: collapse not counted"
         );
         for _ in 0..5 {
@@ -279,7 +295,10 @@ fn neff_collapse_is_counted_and_injection_recovers() {
         }
         let e = f.estimate();
         assert!(e.pos.iter().all(|x| x.is_finite()), "{kind}");
-        if matches!(kind, ParticleKind::Mcl | ParticleKind::Mapr) {
+        if matches!(
+            kind,
+            ParticleKind::Mcl | ParticleKind::Mapr | ParticleKind::Rbpf
+        ) {
             let d = (e.pos - target).norm();
             assert!(d < 0.5, "{kind}: {d:.2} m from the fix after injection");
         }
@@ -299,6 +318,7 @@ fn build_particle_filter_by_name() {
         "mcl",
         "auxiliary",
         "mapr",
+        "rbpf",
     ] {
         let kind: ParticleKind = name.parse().unwrap();
         let pcfg = ParticleConfig {

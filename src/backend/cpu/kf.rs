@@ -53,51 +53,85 @@ pub const fn sym(a: usize, b: usize) -> usize {
     9 * a - a * a.saturating_sub(1) / 2 + (b - a)
 }
 
+/// A 3x3 block over `L` lanes (particles), `m[i][j][l]`: the lanes are
+/// independent and each does the scalar arithmetic of its particle in the
+/// same order, so the result does not depend on `L` (the scalar functions
+/// are `L = 1`); the lane loops are innermost so the compiler vectorises
+/// them.
+pub type M3L<const L: usize> = [[[f32; L]; 3]; 3];
+
 #[inline(always)]
-fn mm(a: &M3, b: &M3) -> M3 {
-    std::array::from_fn(|i| {
-        std::array::from_fn(|j| a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j])
-    })
+fn mm<const L: usize>(a: &M3L<L>, b: &M3L<L>) -> M3L<L> {
+    let mut o = [[[0.0f32; L]; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            for l in 0..L {
+                o[i][j][l] =
+                    a[i][0][l] * b[0][j][l] + a[i][1][l] * b[1][j][l] + a[i][2][l] * b[2][j][l];
+            }
+        }
+    }
+    o
 }
 
 /// `a b^T`.
 #[inline(always)]
-fn mmt(a: &M3, b: &M3) -> M3 {
-    std::array::from_fn(|i| {
-        std::array::from_fn(|j| a[i][0] * b[j][0] + a[i][1] * b[j][1] + a[i][2] * b[j][2])
-    })
+fn mmt<const L: usize>(a: &M3L<L>, b: &M3L<L>) -> M3L<L> {
+    let mut o = [[[0.0f32; L]; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            for l in 0..L {
+                o[i][j][l] =
+                    a[i][0][l] * b[j][0][l] + a[i][1][l] * b[j][1][l] + a[i][2][l] * b[j][2][l];
+            }
+        }
+    }
+    o
 }
 
 #[inline(always)]
-fn add(a: &M3, b: &M3) -> M3 {
-    std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] + b[i][j]))
+fn zip<const L: usize>(a: &M3L<L>, b: &M3L<L>, f: impl Fn(f32, f32) -> f32) -> M3L<L> {
+    let mut o = [[[0.0f32; L]; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            for l in 0..L {
+                o[i][j][l] = f(a[i][j][l], b[i][j][l]);
+            }
+        }
+    }
+    o
 }
 
 #[inline(always)]
-fn sub(a: &M3, b: &M3) -> M3 {
-    std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] - b[i][j]))
+fn add<const L: usize>(a: &M3L<L>, b: &M3L<L>) -> M3L<L> {
+    zip(a, b, |x, y| x + y)
 }
 
 #[inline(always)]
-fn scale(s: f32, a: &M3) -> M3 {
-    std::array::from_fn(|i| std::array::from_fn(|j| s * a[i][j]))
+fn sub<const L: usize>(a: &M3L<L>, b: &M3L<L>) -> M3L<L> {
+    zip(a, b, |x, y| x - y)
 }
 
 #[inline(always)]
-fn transpose(a: &M3) -> M3 {
+fn scale<const L: usize>(s: f32, a: &M3L<L>) -> M3L<L> {
+    zip(a, a, |x, _| s * x)
+}
+
+#[inline(always)]
+fn transpose<const L: usize>(a: &M3L<L>) -> M3L<L> {
     std::array::from_fn(|i| std::array::from_fn(|j| a[j][i]))
 }
 
-/// Block `(r, c)` (offsets 0, 3 or 6) of the packed covariance, full 3x3.
+/// Block `(r, c)` (offsets 0, 3 or 6) of packed covariances, full 3x3.
 #[inline(always)]
-pub fn block(p: &[f32; NSYM], r: usize, c: usize) -> M3 {
+fn block<const L: usize>(p: &[[f32; L]; NSYM], r: usize, c: usize) -> M3L<L> {
     std::array::from_fn(|i| std::array::from_fn(|j| p[sym(r + i, c + j)]))
 }
 
 /// Write block `(r, c)`, `r <= c`: the whole block when `r < c`, its upper
 /// triangle when `r == c`.
 #[inline(always)]
-fn put_block(p: &mut [f32; NSYM], r: usize, c: usize, m: &M3) {
+fn put_block<const L: usize>(p: &mut [[f32; L]; NSYM], r: usize, c: usize, m: &M3L<L>) {
     for i in 0..3 {
         for j in 0..3 {
             if r < c || i <= j {
@@ -107,10 +141,16 @@ fn put_block(p: &mut [f32; NSYM], r: usize, c: usize, m: &M3) {
     }
 }
 
-/// `[w]x` (so that `[w]x v = w x v`).
+/// `[w]x` (so that `[w]x v = w x v`) of every lane.
 #[inline(always)]
-pub fn skew3(w: [f32; 3]) -> M3 {
-    [[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]]
+fn skew3<const L: usize>(w: &[[f32; L]; 3]) -> M3L<L> {
+    let z = [0.0f32; L];
+    let n = |v: &[f32; L]| v.map(|x| -x);
+    [
+        [z, n(&w[2]), w[1]],
+        [w[2], z, n(&w[0])],
+        [n(&w[1]), w[0], z],
+    ]
 }
 
 /// The prediction of the covariance through one IMU step (see the module
@@ -119,7 +159,8 @@ pub fn skew3(w: [f32; 3]) -> M3 {
 /// step's 1-sigmas `[s_a, s_ba, s_v, s_p]`: the accelerometer noise (its
 /// mean over the step, m/s^2), the accelerometer-bias walk's increment
 /// (m/s^2), and the extra velocity (m/s) and position (m) walks' increments,
-/// added to the diagonal.
+/// added to the diagonal. One particle: [`kf_predict_cov_lanes`] with one
+/// lane.
 #[inline(always)]
 pub fn kf_predict_cov(
     p: &mut [f32; NSYM],
@@ -129,12 +170,37 @@ pub fn kf_predict_cov(
     dt: f32,
     noise: [f32; 4],
 ) {
+    let mut pl: [[f32; 1]; NSYM] = p.map(|x| [x]);
+    let lane = |m: &M3| m.map(|r| r.map(|x| [x]));
+    kf_predict_cov_lanes(
+        &mut pl,
+        &omega.map(|x| [x]),
+        &lane(r0),
+        &lane(r1),
+        dt,
+        noise,
+    );
+    *p = pl.map(|x| x[0]);
+}
+
+/// [`kf_predict_cov`] of `L` particles at once (lane `l` of every array is
+/// particle `l`; the same operations in the same order per lane).
+#[inline(always)]
+pub fn kf_predict_cov_lanes<const L: usize>(
+    p: &mut [[f32; L]; NSYM],
+    omega: &[[f32; L]; 3],
+    r0: &M3L<L>,
+    r1: &M3L<L>,
+    dt: f32,
+    noise: [f32; 4],
+) {
     let [s_a, s_ba, s_v, s_p] = noise;
     let h = dt;
     let hh = 0.5 * dt;
     let w = skew3(omega);
     let ww = mm(&w, &w);
-    let eye: M3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let (o, z) = ([1.0f32; L], [0.0f32; L]);
+    let eye: M3L<L> = [[o, z, z], [z, o, z], [z, z, o]];
     let phi_vv = add(&sub(&eye, &scale(h, &w)), &scale(hh * h, &ww));
     let g = scale(h, &sub(&eye, &scale(hh, &w)));
     let phi_pv = scale(hh, &add(r0, &mm(r1, &phi_vv)));
@@ -175,9 +241,11 @@ pub fn kf_predict_cov(
     put_block(p, LP, LB, &a_pb);
     let (qb, qv, qp) = (s_ba * s_ba, s_v * s_v, s_p * s_p);
     for i in 0..3 {
-        p[sym(LB + i, LB + i)] = pbb[i][i] + qb;
-        p[sym(LV + i, LV + i)] += qv;
-        p[sym(LP + i, LP + i)] += qp;
+        for l in 0..L {
+            p[sym(LB + i, LB + i)][l] = pbb[i][i][l] + qb;
+            p[sym(LV + i, LV + i)][l] += qv;
+            p[sym(LP + i, LP + i)][l] += qp;
+        }
     }
 }
 
@@ -199,8 +267,11 @@ pub struct ScalarObs {
 
 /// The scalar Joseph-form update (see the module docs) of the mean `x` and
 /// covariance `p` with the innovation `nu` of the row `h` over block `off`
-/// and noise variance `r`. Returns the innovation's log-likelihood, `-inf`
-/// (and no change) when the innovation variance is not positive and finite.
+/// and noise variance `r`. Returns the innovation's log-likelihood and its
+/// normalised square `nu^2 / s`; `(-inf, inf)` and no change when the
+/// innovation variance is not positive and finite or the log-likelihood is
+/// not finite (an innovation beyond f32's range: the update would poison
+/// the mean).
 #[inline(always)]
 pub fn kf_update_scalar(
     x: &mut [f32; NL],
@@ -209,16 +280,18 @@ pub fn kf_update_scalar(
     h: [f32; 3],
     nu: f32,
     r: f32,
-) -> f32 {
+) -> (f32, f32) {
     let mut c = [0.0f32; NL];
     for (a, ca) in c.iter_mut().enumerate() {
         *ca = p[sym(a, off)] * h[0] + p[sym(a, off + 1)] * h[1] + p[sym(a, off + 2)] * h[2];
     }
     let s = h[0] * c[off] + h[1] * c[off + 1] + h[2] * c[off + 2] + r;
-    if !(s > 0.0 && s.is_finite() && nu.is_finite()) {
-        return f32::NEG_INFINITY;
-    }
     let inv_s = 1.0 / s;
+    let nis = nu * nu * inv_s;
+    let ll = -0.5 * (nis + ln_positive(s));
+    if !(s > 0.0 && s.is_finite() && ll.is_finite()) {
+        return (f32::NEG_INFINITY, f32::INFINITY);
+    }
     let k: [f32; NL] = std::array::from_fn(|a| c[a] * inv_s);
     for a in 0..NL {
         x[a] += k[a] * nu;
@@ -229,20 +302,23 @@ pub fn kf_update_scalar(
             p[i] = p[i] - k[a] * c[b] - c[a] * k[b] + s * (k[a] * k[b]);
         }
     }
-    -0.5 * (nu * nu * inv_s + ln_positive(s))
+    (ll, nis)
 }
 
 /// Apply a batch of scalar measurements in order, each innovation taken
 /// against the mean as updated by the ones before (`nu = z - h . x`).
-/// Returns the summed log-likelihood.
+/// Returns the summed log-likelihood and the summed normalised squares (the
+/// NIS of the joint innovation, as sequential updates give it).
 #[inline(always)]
-pub fn kf_update_batch(x: &mut [f32; NL], p: &mut [f32; NSYM], obs: &[ScalarObs]) -> f32 {
-    let mut ll = 0.0f32;
+pub fn kf_update_batch(x: &mut [f32; NL], p: &mut [f32; NSYM], obs: &[ScalarObs]) -> (f32, f32) {
+    let (mut ll, mut nis) = (0.0f32, 0.0f32);
     for o in obs {
         let hx = o.h[0] * x[o.off] + o.h[1] * x[o.off + 1] + o.h[2] * x[o.off + 2];
-        ll += kf_update_scalar(x, p, o.off, o.h, o.z - hx, o.r);
+        let (l, n) = kf_update_scalar(x, p, o.off, o.h, o.z - hx, o.r);
+        ll += l;
+        nis += n;
     }
-    ll
+    (ll, nis)
 }
 
 #[cfg(test)]
@@ -372,7 +448,7 @@ mod tests {
         let mut x: [f32; NL] = std::array::from_fn(|i| x0[i] as f32);
         let x0f = SVector::<f64, 9>::from_fn(|i, _| f64::from(x[i]));
         let mut p = pack(&p0);
-        let ll = kf_update_batch(&mut x, &mut p, &obs);
+        let (ll, nis) = kf_update_batch(&mut x, &mut p, &obs);
         let mut hm = SMatrix::<f64, 3, 9>::zeros();
         let mut rm = nalgebra::Matrix3::<f64>::zeros();
         let mut z = nalgebra::Vector3::<f64>::zeros();
@@ -395,8 +471,13 @@ mod tests {
         }
         let perr = (unpack(&p) - pw).abs().max();
         assert!(perr < 1e-5, "P max |error| {perr}");
-        let llw = -0.5 * ((nu.transpose() * si * nu)[(0, 0)] + s.determinant().ln());
+        let nisw = (nu.transpose() * si * nu)[(0, 0)];
+        let llw = -0.5 * (nisw + s.determinant().ln());
         assert!((f64::from(ll) - llw).abs() < 1e-4, "{ll} vs {llw}");
+        assert!(
+            (f64::from(nis) - nisw).abs() < 1e-4 * nisw.max(1.0),
+            "{nis} vs {nisw}"
+        );
     }
 
     #[test]
@@ -404,9 +485,14 @@ mod tests {
         let mut x = [1.0f32; NL];
         let mut p = [0.0f32; NSYM];
         let ll = kf_update_scalar(&mut x, &mut p, LV, [1.0, 0.0, 0.0], 0.5, 0.0);
-        assert_eq!(ll, f32::NEG_INFINITY);
+        assert_eq!(ll, (f32::NEG_INFINITY, f32::INFINITY));
         assert_eq!(x, [1.0; NL]);
         let ll = kf_update_scalar(&mut x, &mut p, LV, [1.0, 0.0, 0.0], f32::NAN, 1.0);
-        assert_eq!(ll, f32::NEG_INFINITY);
+        assert_eq!(ll.0, f32::NEG_INFINITY);
+        // an innovation whose square overflows: no update (a 1e30 m depth)
+        p[sym(LV, LV)] = 1.0;
+        let ll = kf_update_scalar(&mut x, &mut p, LV, [1.0, 0.0, 0.0], 1e30, 1.0);
+        assert_eq!(ll.0, f32::NEG_INFINITY);
+        assert_eq!(x, [1.0; NL]);
     }
 }

@@ -72,6 +72,11 @@ impl KfStore {
         std::array::from_fn(|e| self.c[e][i])
     }
 
+    /// Every packed element of every particle, mutable, element-major.
+    pub fn elements_mut(&mut self) -> Vec<&mut [f32]> {
+        self.c.iter_mut().map(|v| v.as_mut_slice()).collect()
+    }
+
     /// Mutable views over consecutive chunks of `chunk` particles.
     pub fn chunks_mut(&mut self, chunk: usize) -> Vec<KfChunkMut<'_>> {
         let chunk = chunk.max(1);

@@ -363,13 +363,13 @@ pub fn imu_noise_sum(n: usize, step: u32, key: &RngKey) -> f32 {
 
 /// Lane `l` of element-major 3x3 matrices (`m[i][j][l]`).
 #[inline(always)]
-fn lane_of<const L: usize>(m: &[[[f32; L]; 3]; 3], l: usize) -> [[f32; 3]; 3] {
+pub(crate) fn lane_of<const L: usize>(m: &[[[f32; L]; 3]; 3], l: usize) -> [[f32; 3]; 3] {
     std::array::from_fn(|i| std::array::from_fn(|j| m[i][j][l]))
 }
 
 /// Writes `r` into lane `l` of element-major 3x3 matrices.
 #[inline(always)]
-fn put_lane<const L: usize>(m: &mut [[[f32; L]; 3]; 3], l: usize, r: &[[f32; 3]; 3]) {
+pub(crate) fn put_lane<const L: usize>(m: &mut [[[f32; L]; 3]; 3], l: usize, r: &[[f32; 3]; 3]) {
     for i in 0..3 {
         for j in 0..3 {
             m[i][j][l] = r[i][j];

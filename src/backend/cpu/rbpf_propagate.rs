@@ -30,12 +30,21 @@
 //! linearised (the drawn gyro noise is known to the particle, so `omega x v`
 //! is linear in `v`).
 
-use super::kf::{kf_predict_cov, LB, LP, LV, NL, NSYM};
+use super::kf::{kf_predict_cov_lanes, LB, LP, LV, M3L, NL, NSYM};
 use super::kf_store::{KfChunkMut, KfStore};
-use super::propagate::{imu_normals, rot_rows, six_normals, step_kinematics, ImuStep, Kin};
-use super::store::{ChunkMut, Particles, State, IBA, IBG, IP, IQ, IV};
-use super::{for_each_item, RngKey, CHUNK};
+use super::propagate::{
+    imu_normals, lane_of, put_lane, rot_rows, six_normals, step_kinematics, Block, ImuStep, Kin,
+    LANES,
+};
+use super::store::{ChunkMut, Particles, State, IBA, IBG, IP, IQ, IV, MAX_NX};
+use super::{for_each_item, RngKey};
 use crate::backend::streams;
+
+/// Particles per rayon task of the Rao-Blackwellised stages: a particle's
+/// step costs about ten of the bootstrap's, so smaller chunks than
+/// [`super::CHUNK`] already spread a population of a thousand over the
+/// threads (fixed, so the split never changes the result).
+pub const RBPF_CHUNK: usize = 256;
 
 /// The stage's constant parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -67,7 +76,7 @@ pub fn put_kf_mean(s: &mut State, x: &[f32; NL]) {
 }
 
 /// One particle through the batch (the kernel body of thread `particle`,
-/// the order of the module docs).
+/// the order of the module docs): [`rbpf_propagate_block`] with one lane.
 #[inline]
 pub fn rbpf_propagate_particle(
     s: &mut State,
@@ -76,41 +85,71 @@ pub fn rbpf_propagate_particle(
     steps: &[ImuStep],
     prm: &RbpfPropagateParams,
 ) {
-    let mut r0 = rot_rows([s[IQ], s[IQ + 1], s[IQ + 2], s[IQ + 3]]);
+    let mut b: Block<1> = s.map(|x| [x]);
+    let mut c: [[f32; 1]; NSYM] = cov.map(|x| [x]);
+    rbpf_propagate_block(&mut b, &mut c, particle, steps, prm);
+    *s = b.map(|x| x[0]);
+    *cov = c.map(|x| x[0]);
+}
+
+/// `L` particles `first..first + L` through the batch in lockstep, lane by
+/// lane in the scalar order of the module docs (each lane is one GPU
+/// thread; the bits do not depend on `L`).
+#[inline(always)]
+pub fn rbpf_propagate_block<const L: usize>(
+    s: &mut Block<L>,
+    cov: &mut [[f32; L]; NSYM],
+    first: u32,
+    steps: &[ImuStep],
+    prm: &RbpfPropagateParams,
+) {
+    let mut r0: M3L<L> = [[[0.0; L]; 3]; 3];
+    for l in 0..L {
+        put_lane(
+            &mut r0,
+            l,
+            &rot_rows([s[IQ][l], s[IQ + 1][l], s[IQ + 2][l], s[IQ + 3][l]]),
+        );
+    }
     for st in steps {
         let dt = st.dt;
         if !(dt > 0.0) {
             continue;
         }
-        let (na, nb) = imu_normals::<1>(&prm.key, particle, st.step);
+        let (na, nb) = imu_normals::<L>(&prm.key, first, st.step);
         let sg = st.sigma[1];
-        let w = [
-            st.gyro[0] - s[IBG] + sg * na[3][0],
-            st.gyro[1] - s[IBG + 1] + sg * nb[0][0],
-            st.gyro[2] - s[IBG + 2] + sg * nb[1][0],
-        ];
-        let f = [
-            st.accel[0] - s[IBA],
-            st.accel[1] - s[IBA + 1],
-            st.accel[2] - s[IBA + 2],
-        ];
-        let mut k = Kin {
-            v: [s[IV], s[IV + 1], s[IV + 2]],
-            p: [s[IP], s[IP + 1], s[IP + 2]],
-            q: [s[IQ], s[IQ + 1], s[IQ + 2], s[IQ + 3]],
-        };
+        let mut w = [[0.0f32; L]; 3];
+        for l in 0..L {
+            w[0][l] = st.gyro[0] - s[IBG][l] + sg * na[3][l];
+            w[1][l] = st.gyro[1] - s[IBG + 1][l] + sg * nb[0][l];
+            w[2][l] = st.gyro[2] - s[IBG + 2][l] + sg * nb[1][l];
+        }
         let r_start = r0;
-        step_kinematics(&mut k, &mut r0, f, w, dt, prm.g);
-        for i in 0..3 {
-            s[IV + i] = k.v[i];
-            s[IP + i] = k.p[i];
+        for l in 0..L {
+            let f = [
+                st.accel[0] - s[IBA][l],
+                st.accel[1] - s[IBA + 1][l],
+                st.accel[2] - s[IBA + 2][l],
+            ];
+            let mut k = Kin {
+                v: [s[IV][l], s[IV + 1][l], s[IV + 2][l]],
+                p: [s[IP][l], s[IP + 1][l], s[IP + 2][l]],
+                q: [s[IQ][l], s[IQ + 1][l], s[IQ + 2][l], s[IQ + 3][l]],
+            };
+            let mut r = lane_of(&r0, l);
+            step_kinematics(&mut k, &mut r, f, [w[0][l], w[1][l], w[2][l]], dt, prm.g);
+            put_lane(&mut r0, l, &r);
+            for i in 0..3 {
+                s[IV + i][l] = k.v[i];
+                s[IP + i][l] = k.p[i];
+            }
+            for i in 0..4 {
+                s[IQ + i][l] = k.q[i];
+            }
         }
-        for i in 0..4 {
-            s[IQ + i] = k.q[i];
-        }
-        kf_predict_cov(
+        kf_predict_cov_lanes(
             cov,
-            w,
+            &w,
             &r_start,
             &r0,
             dt,
@@ -119,26 +158,49 @@ pub fn rbpf_propagate_particle(
         let s_bg = st.sigma[2];
         if s_bg > 0.0 {
             let bias = [streams::PROPAGATE_BIAS_A, streams::PROPAGATE_BIAS_B];
-            let (nc, _) = six_normals::<1>(&prm.key, particle, st.step, bias);
+            let (nc, _) = six_normals::<L>(&prm.key, first, st.step, bias);
             for i in 0..3 {
-                s[IBG + i] += s_bg * nc[i][0];
+                for l in 0..L {
+                    s[IBG + i][l] += s_bg * nc[i][l];
+                }
             }
         }
     }
 }
 
+/// One chunk, in blocks of [`LANES`] (the last block padded with copies of
+/// the chunk's last particle, whose results are dropped).
+#[inline(always)]
 fn propagate_chunk(
     c: &mut ChunkMut<'_>,
     k: &mut KfChunkMut<'_>,
     steps: &[ImuStep],
     prm: &RbpfPropagateParams,
 ) {
-    for j in 0..c.len {
-        let mut s = c.load(j);
-        let mut cov = k.load(j);
-        rbpf_propagate_particle(&mut s, &mut cov, (c.start + j) as u32, steps, prm);
-        c.store(j, &s);
-        k.store(j, &cov);
+    let mut j = 0;
+    while j < c.len {
+        let m = LANES.min(c.len - j);
+        let mut b: Block<LANES> = [[0.0; LANES]; MAX_NX];
+        let mut cv = [[0.0f32; LANES]; NSYM];
+        for l in 0..LANES {
+            let src = j + l.min(m - 1);
+            for (comp, row) in b.iter_mut().enumerate() {
+                row[l] = c.x[comp][src];
+            }
+            for (e, row) in cv.iter_mut().enumerate() {
+                row[l] = k.c[e][src];
+            }
+        }
+        rbpf_propagate_block(&mut b, &mut cv, (c.start + j) as u32, steps, prm);
+        for l in 0..m {
+            for (comp, row) in b.iter().enumerate() {
+                c.x[comp][j + l] = row[l];
+            }
+            for (e, row) in cv.iter().enumerate() {
+                k.c[e][j + l] = row[l];
+            }
+        }
+        j += m;
     }
 }
 
@@ -158,8 +220,8 @@ unsafe fn propagate_chunk_avx2(
 /// Stage `rbpf_propagate`: every particle of `p` (16-state store: the
 /// Kalman means in the velocity, position and accelerometer-bias slots,
 /// the particle's attitude and gyro bias) and its covariance in `kf`
-/// through the batch `steps`, in parallel over chunks
-/// of [`CHUNK`] (independent of the thread count).
+/// through the batch `steps`, in parallel over chunks of [`RBPF_CHUNK`],
+/// eight particles in lockstep (independent of the thread count).
 pub fn rbpf_propagate(
     p: &mut Particles,
     kf: &mut KfStore,
@@ -172,9 +234,9 @@ pub fn rbpf_propagate(
     #[cfg(target_arch = "x86_64")]
     let avx2 = std::arch::is_x86_feature_detected!("avx2");
     let items: Vec<_> = p
-        .chunks_mut(CHUNK)
+        .chunks_mut(RBPF_CHUNK)
         .into_iter()
-        .zip(kf.chunks_mut(CHUNK))
+        .zip(kf.chunks_mut(RBPF_CHUNK))
         .collect();
     for_each_item(items, |(mut c, mut k)| {
         #[cfg(target_arch = "x86_64")]
@@ -185,4 +247,71 @@ pub fn rbpf_propagate(
         }
         propagate_chunk(&mut c, &mut k, steps, prm);
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::cpu::kf::sym;
+
+    /// A block of eight lanes gives every particle the bits of its own
+    /// one-lane run (so neither the block width nor the chunking changes the
+    /// result), over steps that turn, accelerate and walk the biases.
+    #[test]
+    fn a_block_of_lanes_is_each_particles_own_run() {
+        let prm = RbpfPropagateParams {
+            key: RngKey { seed: 9, filter: 1 },
+            g: 9.81,
+        };
+        let steps: Vec<ImuStep> = (0..20)
+            .map(|k| ImuStep {
+                accel: [0.1 + 0.01 * k as f32, -0.05, -9.8],
+                dt: 0.01,
+                gyro: [0.01, -0.02 * k as f32, 0.15],
+                step: 100 + k,
+                sigma: [0.0063, 0.0045, 1e-6, 1e-5],
+                sigma_rw: [0.0, 1e-4, 0.0, 0.0],
+            })
+            .collect();
+        let mut states = [[0.0f32; MAX_NX]; LANES];
+        let mut covs = [[0.0f32; NSYM]; LANES];
+        for (l, (s, c)) in states.iter_mut().zip(covs.iter_mut()).enumerate() {
+            let a = 0.01 * l as f32;
+            s[IV] = 1.5;
+            s[IP + 1] = a;
+            s[IQ] = (1.0 - a * a).sqrt();
+            s[IQ + 3] = a;
+            s[IBG + 2] = 1e-3 * l as f32;
+            s[IBA] = 0.01;
+            for i in 0..NL {
+                c[sym(i, i)] = 0.01 * (1 + i + l) as f32;
+            }
+            c[sym(0, 3)] = 1e-3;
+        }
+        let mut b: Block<LANES> = [[0.0; LANES]; MAX_NX];
+        let mut cv = [[0.0f32; LANES]; NSYM];
+        for l in 0..LANES {
+            for comp in 0..MAX_NX {
+                b[comp][l] = states[l][comp];
+            }
+            for e in 0..NSYM {
+                cv[e][l] = covs[l][e];
+            }
+        }
+        rbpf_propagate_block(&mut b, &mut cv, 40, &steps, &prm);
+        for l in 0..LANES {
+            let (mut s, mut c) = (states[l], covs[l]);
+            rbpf_propagate_particle(&mut s, &mut c, 40 + l as u32, &steps, &prm);
+            for comp in 0..MAX_NX {
+                assert_eq!(
+                    b[comp][l].to_bits(),
+                    s[comp].to_bits(),
+                    "lane {l} comp {comp}"
+                );
+            }
+            for e in 0..NSYM {
+                assert_eq!(cv[e][l].to_bits(), c[e].to_bits(), "lane {l} cov {e}");
+            }
+        }
+    }
 }

@@ -19,11 +19,12 @@
 //! line-of-sight vectors (about `p_ref`; they differ from the particle's own
 //! by `|p - p_ref| / 2e7`, below f32 resolution) for the rows.
 
+use super::for_each_item;
 use super::kf::{kf_update_batch, ScalarObs, LP, NL, NSYM};
 use super::kf_store::{KfChunkMut, KfStore};
+use super::rbpf_propagate::RBPF_CHUNK;
 use super::rbpf_propagate::{kf_mean, put_kf_mean};
 use super::store::{ChunkMut, Particles};
-use super::{for_each_item, CHUNK};
 use crate::sensors::gps::PseudorangeLinearisation;
 use nalgebra::Vector3;
 
@@ -98,12 +99,12 @@ pub fn pseudorange_scalar_rows(pr: &PseudorangeRows, x: &[f32; NL]) -> Vec<Scala
         .collect()
 }
 
-/// One particle: its Kalman filter updated with `obs`, the log-likelihood
-/// returned.
+/// One particle: its Kalman filter updated with `obs`; returns the
+/// log-likelihood (`-inf` for NaN) and the NIS.
 #[inline]
-pub fn rbpf_update_particle(s: &mut [f32; 16], cov: &mut [f32; NSYM], obs: &RbpfObs) -> f32 {
+pub fn rbpf_update_particle(s: &mut [f32; 16], cov: &mut [f32; NSYM], obs: &RbpfObs) -> (f32, f32) {
     let mut x = kf_mean(s);
-    let ll = match obs {
+    let (ll, nis) = match obs {
         RbpfObs::Rows(rows) => kf_update_batch(&mut x, cov, rows),
         RbpfObs::Pseudoranges(pr) => {
             let rows = pseudorange_scalar_rows(pr, &x);
@@ -112,9 +113,9 @@ pub fn rbpf_update_particle(s: &mut [f32; 16], cov: &mut [f32; NSYM], obs: &Rbpf
     };
     put_kf_mean(s, &x);
     if ll.is_nan() {
-        f32::NEG_INFINITY
+        (f32::NEG_INFINITY, f32::INFINITY)
     } else {
-        ll
+        (ll, nis)
     }
 }
 
@@ -122,7 +123,7 @@ fn update_chunk(c: &mut ChunkMut<'_>, k: &mut KfChunkMut<'_>, logw: &mut [f32], 
     for j in 0..c.len {
         let mut s = c.load(j);
         let mut cov = k.load(j);
-        logw[j] += rbpf_update_particle(&mut s, &mut cov, obs);
+        logw[j] += rbpf_update_particle(&mut s, &mut cov, obs).0;
         c.store(j, &s);
         k.store(j, &cov);
     }
@@ -130,17 +131,27 @@ fn update_chunk(c: &mut ChunkMut<'_>, k: &mut KfChunkMut<'_>, logw: &mut [f32], 
 
 /// Stage `rbpf_update`: every particle's Kalman filter updated with `obs`
 /// and its log-likelihood added to `logw`, in parallel over chunks of
-/// [`CHUNK`].
+/// [`RBPF_CHUNK`].
 pub fn rbpf_update(p: &mut Particles, kf: &mut KfStore, logw: &mut [f32], obs: &RbpfObs) {
     let items: Vec<_> = p
-        .chunks_mut(CHUNK)
+        .chunks_mut(RBPF_CHUNK)
         .into_iter()
-        .zip(kf.chunks_mut(CHUNK))
-        .zip(logw.chunks_mut(CHUNK))
+        .zip(kf.chunks_mut(RBPF_CHUNK))
+        .zip(logw.chunks_mut(RBPF_CHUNK))
         .collect();
     for_each_item(items, |((mut c, mut k), lw)| {
         update_chunk(&mut c, &mut k, lw, obs)
     });
+}
+
+/// The smallest NIS over the population of `obs`, the particles left
+/// unchanged (the gate's dry run: [`rbpf_update_particle`] on copies), with
+/// the fixed reduction order of [`super::estimate::tree_reduce`].
+pub fn rbpf_min_nis(p: &Particles, kf: &KfStore, obs: &RbpfObs) -> f32 {
+    super::estimate::tree_reduce(p.len(), f32::INFINITY, f32::min, |i| {
+        let (mut s, mut cov) = (p.get(i), kf.get(i));
+        rbpf_update_particle(&mut s, &mut cov, obs).1
+    })
 }
 
 #[cfg(test)]

@@ -38,8 +38,8 @@
 //! accel_bias = true          # the Kalman part carries the accelerometer bias
 //! attitude_noise_scale = 1.0 # x the gyro noise of the attitude dynamics
 //! gyro_bias_walk_scale = 1.0 # x [process] gyro_bias_random_walk
-//! kernel_bandwidth = 0.2     # Liu-West move of attitude and gyro bias after resampling
-//! progressive_ess = 0.3      # compass progressive correction below this N_eff / N
+//! kernel_bandwidth = 0.35    # Liu-West move of attitude and gyro bias after resampling
+//! progressive_ess = 0.5      # compass progressive correction below this N_eff / N
 //! progressive_stages = 6
 //! progressive_bandwidth = 0.5
 //! ```
@@ -187,13 +187,15 @@ pub struct RbpfParams {
     /// Bandwidth `h` of the Liu-West kernel move of the particle part
     /// (attitude, gyro bias) after every resampling (`e <- sqrt(1 - h^2) e +
     /// h L eps`, `L L^T` their weighted covariance before resampling). 0
-    /// moves none. Default 0.2.
+    /// moves none. Default 0.35 (quick mission, 8 seeds, N = 300: 0.2 let
+    /// one seed in eight lock onto a gyro bias 10 mrad/s off and diverge;
+    /// 0.35 and 0.5 kept every run within 0.25 m).
     pub kernel_bandwidth: f64,
     /// Progressive correction of compass updates (Musso, Oudjane & Le Gland
     /// 2001): when the compass would leave `N_eff` below `progressive_ess
     /// N`, its likelihood is applied in stages, each as large as keeps
     /// `N_eff >= progressive_ess N`, with a resampling and a kernel move
-    /// between stages. Default 0.3; 0 disables.
+    /// between stages. Default 0.5; 0 disables.
     pub progressive_ess: f64,
     /// At most this many stages per compass update (the last takes the
     /// rest of the likelihood). Default 6 (a stage takes two step-counter
@@ -211,8 +213,8 @@ impl Default for RbpfParams {
             accel_bias: true,
             attitude_noise_scale: 1.0,
             gyro_bias_walk_scale: 1.0,
-            kernel_bandwidth: 0.2,
-            progressive_ess: 0.3,
+            kernel_bandwidth: 0.35,
+            progressive_ess: 0.5,
             progressive_stages: 6,
             progressive_bandwidth: 0.5,
         }

@@ -105,6 +105,9 @@ pub struct ParticleCore {
     /// means are in `p`'s velocity, position and accelerometer-bias slots),
     /// and its ping-pong store.
     pub kf: Option<(KfStore, KfStore)>,
+    /// Rao-Blackwellised filter: per sensor name, the time of the first of
+    /// the current run of gated rejections.
+    pub rejected_since: std::collections::BTreeMap<String, f64>,
 }
 
 /// The error-space covariance (`n_err x n_err`, row-major, over `[dv, dp,
@@ -189,6 +192,9 @@ pub struct CoreState {
     /// Rao-Blackwellised filter: the Kalman covariances' bits.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     kf: Option<Vec<u32>>,
+    /// Rao-Blackwellised filter: the gate's runs of rejections.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    rejected_since: std::collections::BTreeMap<String, f64>,
 }
 
 fn bits(v: &[f32]) -> Vec<u32> {
@@ -248,6 +254,7 @@ impl ParticleCore {
             scratch: ResampleScratch::default(),
             ancestors: vec![0; n],
             kf,
+            rejected_since: Default::default(),
         };
         core.set_anchor();
         Ok(core)
@@ -522,6 +529,7 @@ impl ParticleCore {
             pending: self.pending.iter().map(|s| bytemuck::cast(*s)).collect(),
             shifts: shifts.iter().map(|d| d.map(f32::to_bits)).collect(),
             kf: self.kf.as_ref().map(|(k, _)| k.to_bits()),
+            rejected_since: self.rejected_since.clone(),
         }
     }
 
@@ -566,6 +574,7 @@ impl ParticleCore {
             None => None,
         };
         self.pending = s.pending.iter().map(|b| bytemuck::cast(*b)).collect();
+        self.rejected_since = s.rejected_since.clone();
         self.kf = match (&s.kf, self.kind) {
             (Some(bits), ParticleKind::Rbpf) => {
                 let n = self.p.len();

@@ -5,7 +5,10 @@
 //!
 //! Updates are never gated (a particle filter weighs an outlier rather than
 //! refusing it; a collapse is caught as a degeneracy event), so every
-//! applied update is `Accepted` with `nis: None`. Between updates the
+//! applied update is `Accepted` with `nis: None`; the exception is the
+//! Rao-Blackwellised filter, whose particles' Kalman filters would take an
+//! outlier into their means: it gates the measurements of its linear part
+//! ([`super::rbpf::gate`]). Between updates the
 //! population is propagated one IMU batch per call ([`Filter::predict_batch`]
 //! is one kernel call).
 //!
@@ -148,6 +151,11 @@ impl ParticleFilter {
             Ok(x) => x,
             Err(reason) => return Ok(UpdateOutcome::Skipped { sensor, reason }),
         };
+        if core.kind == ParticleKind::Rbpf {
+            if let Some(outcome) = rbpf::gate(core, &inp, sensor, pin.as_ref()) {
+                return Ok(outcome);
+            }
+        }
         let base = core.begin_update();
         let staged = match core.kind {
             ParticleKind::Auxiliary => auxiliary::update(core, &inp)?,

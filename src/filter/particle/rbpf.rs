@@ -66,18 +66,23 @@ use super::config::RbpfParams;
 use super::core::{initial_error_covariance, spread_population, ParticleCore};
 use crate::backend::cpu::estimate::Moments;
 use crate::backend::cpu::estimate::{ess, tree_max};
+use crate::backend::cpu::inject::Pinned;
 use crate::backend::cpu::kf::{sym, ScalarObs, LB, LP, LV, NL, NSYM};
 use crate::backend::cpu::kf_store::KfStore;
 use crate::backend::cpu::normalize::normalize;
 use crate::backend::cpu::propagate::ImuStep;
 use crate::backend::cpu::rbpf_kernel::{rbpf_kernel, RbpfKernel, KMAX};
-use crate::backend::cpu::rbpf_update::{helmert, rbpf_update, PseudorangeRows, RbpfObs};
+use crate::backend::cpu::rbpf_update::{
+    helmert, rbpf_min_nis, rbpf_update, PseudorangeRows, RbpfObs,
+};
 use crate::backend::cpu::store::{Particles, StateModel, IBG, IQ};
 use crate::backend::cpu::weight::weight;
 use crate::backend::cpu::weight::WeightInput;
 use crate::backend::cpu::RngKey;
+use crate::filter::api::{SensorKind, UpdateOutcome};
 use crate::filter::config::FilterConfig;
 use crate::filter::init::InitialState;
+use crate::filter::kalman::chi2::gate_threshold;
 use crate::Result;
 
 use super::config::ParticleConfig;
@@ -205,6 +210,115 @@ pub fn weigh(core: &mut ParticleCore, inp: &WeightInput) {
     match (observation(inp), core.kf.as_mut()) {
         (Some(obs), Some((kf, _))) => rbpf_update(&mut core.p, kf, &mut core.logw, &obs),
         _ => compass_update(core, inp),
+    }
+}
+
+/// Rows in a measurement of the linear part (its dimension).
+fn dim(obs: &RbpfObs) -> usize {
+    match obs {
+        RbpfObs::Rows(r) => r.len(),
+        RbpfObs::Pseudoranges(pr) => pr.rows.len(),
+    }
+}
+
+/// The gate of a measurement of the linear part: rejected when even the
+/// particle that explains it best has a NIS above `[gates]`'s chi-square
+/// threshold for the sensor (an outlier for every hypothesis; each
+/// particle's Kalman filter would otherwise take it), `None` to apply it.
+/// After a run of rejections of `[gates] reset_after_s` (`gps_reset_after_s`
+/// for GPS) the measured sub-state of every particle's Kalman filter is
+/// reset from the measurement instead (`pin`: the position of a fix or an
+/// epoch's least-squares fix, the velocity inverted from the DVL beams), as
+/// the Kalman filters' glitch reset does; a depth run opens the gate.
+pub fn gate(
+    core: &mut ParticleCore,
+    inp: &WeightInput,
+    sensor: SensorKind,
+    pin: Option<&Pinned>,
+) -> Option<UpdateOutcome> {
+    let obs = observation(inp)?;
+    let threshold = gate_threshold(core.setup.cfg.gates.sigmas(sensor), dim(&obs));
+    let (kf, _) = core.kf.as_ref()?;
+    if !threshold.is_finite() {
+        return None;
+    }
+    let nis = f64::from(rbpf_min_nis(&core.p, kf, &obs));
+    let key = sensor.name();
+    if nis <= threshold {
+        core.rejected_since.remove(key);
+        return None;
+    }
+    let t = core.t;
+    let since = *core.rejected_since.entry(key.to_string()).or_insert(t);
+    let after = core.setup.cfg.gates.reset_after(sensor);
+    if after > 0.0 && t - since >= after {
+        core.rejected_since.remove(key);
+        core.stats.note(format!(
+            "rbpf: {sensor} rejected for {:.2} s: reset from it at t = {t}",
+            t - since
+        ));
+        return match pin {
+            Some(p) => {
+                reset_from(core, p);
+                Some(UpdateOutcome::Reset { sensor })
+            }
+            None => None,
+        };
+    }
+    core.stats.note(format!(
+        "rbpf: {sensor} at t = {t} rejected: no particle explains it (least NIS {nis:.3e} > {threshold:.1})"
+    ));
+    Some(UpdateOutcome::Rejected {
+        sensor,
+        nis,
+        threshold,
+    })
+}
+
+/// Reset the pinned sub-state (position or velocity) of every particle's
+/// Kalman filter: its mean to the measurement's, its covariance block to the
+/// measurement's, its correlations with the rest dropped.
+fn reset_from(core: &mut ParticleCore, pin: &Pinned) {
+    let (off, mean, cov) = match *pin {
+        Pinned::Position { mean, sigma } => {
+            let c = [0, 1, 2]
+                .map(|a| [0, 1, 2].map(|b| if a == b { sigma[a] * sigma[a] } else { 0.0 }));
+            (LP, mean, c)
+        }
+        Pinned::Velocity { mean, chol } => {
+            let c = [0, 1, 2]
+                .map(|a| [0, 1, 2].map(|b| (0..3).map(|k| chol[a][k] * chol[b][k]).sum::<f32>()));
+            (LV, mean, c)
+        }
+        Pinned::Attitude { .. } => return,
+    };
+    let Some((kf, _)) = core.kf.as_mut() else {
+        return;
+    };
+    let base = [
+        crate::backend::cpu::store::IV,
+        crate::backend::cpu::store::IP,
+    ][off / 3];
+    for i in 0..core.p.len() {
+        for k in 0..3 {
+            core.p.comp_mut(base + k)[i] = mean[k];
+        }
+    }
+    let mut cols = kf.elements_mut();
+    for a in 0..NL {
+        for b in a..NL {
+            let (ia, ib) = (a >= off && a < off + 3, b >= off && b < off + 3);
+            let v = if ia && ib {
+                Some(cov[a - off][b - off])
+            } else if ia || ib {
+                Some(0.0)
+            } else {
+                None
+            };
+            if let Some(v) = v {
+                cols[sym(a, b)].fill(v);
+            }
+        }
     }
 }
 
