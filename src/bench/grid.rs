@@ -12,6 +12,7 @@
 use super::inputs::BenchInputs;
 use super::report::{AdapterJson, BenchRecord, BenchReport};
 use super::{measure, step_formula, Stage, StageRunner, Timing, TimingOptions};
+use crate::study::run::FILTER_NAMES as KNOWN_FILTERS;
 use crate::{Error, Result};
 
 /// A compute backend to time.
@@ -62,18 +63,6 @@ impl Default for BenchOptions {
         }
     }
 }
-
-/// The filters the CLI knows (`auvnav run --filter`).
-const KNOWN_FILTERS: [&str; 8] = [
-    "ekf",
-    "ukf",
-    "eskf",
-    "bootstrap",
-    "regularized",
-    "mcl",
-    "auxiliary",
-    "mapr",
-];
 
 /// Checks `--filter`: `bootstrap` is benchmarked; any other filter of the
 /// CLI is "not benchmarked"; anything else is unknown.

@@ -54,7 +54,7 @@ enum Command {
         /// The mission log folder.
         #[arg(long)]
         log: PathBuf,
-        /// ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary or mapr.
+        /// ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary, mapr or rbpf.
         #[arg(long)]
         filter: String,
         /// Particles (particle filters; default: the config's `[particle] particles`, 1000).

@@ -29,7 +29,7 @@ pub struct MontecarloArgs {
     /// Cases, comma-separated: 1 (ideal IMU), 2 (biased IMU).
     #[arg(long, value_delimiter = ',', default_value = "1,2")]
     pub cases: Vec<u32>,
-    /// Filters, comma-separated: ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary, mapr.
+    /// Filters, comma-separated: ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary, mapr, rbpf.
     #[arg(long, value_delimiter = ',', default_value = "ekf,ukf,eskf")]
     pub filters: Vec<String>,
     /// Runs per case and filter (run indices 0..R; noise seed = base seed + index).

@@ -79,7 +79,7 @@ impl FromStr for BackendChoice {
 /// Everything `auvnav run` is told.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunSpec {
-    /// Filter name: ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary, mapr.
+    /// Filter name: ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary, mapr, rbpf.
     pub filter: String,
     /// Particles (particle filters).
     pub particles: usize,
