@@ -48,7 +48,8 @@
 //!   minute of 2-3 mrad yaw error seen without it). The compass is
 //!   therefore applied by progressive correction (Musso, Oudjane & Le Gland
 //!   2001): in stages `lambda_1 + .. = 1` of its log-likelihood, each the
-//!   largest that keeps `N_eff >= progressive_ess N`, with a resampling and
+//!   largest of a fixed grid (`left 2^(-k/4)`, [`tempering_step`]) that
+//!   keeps `N_eff >= progressive_ess N`, with a resampling and
 //!   a Liu-West kernel move of the attitudes (which keeps their mean and
 //!   covariance, not the exact intermediate posterior) between stages. The
 //!   moved particles keep their Kalman parts.
@@ -66,6 +67,7 @@ use super::config::RbpfParams;
 use super::core::{initial_error_covariance, spread_population, ParticleCore};
 use crate::backend::cpu::estimate::Moments;
 use crate::backend::cpu::estimate::{ess, tree_max};
+use crate::backend::cpu::expfix::exp_nonpositive;
 use crate::backend::cpu::inject::Pinned;
 use crate::backend::cpu::kf::{sym, ScalarObs, LB, LP, LV, NL, NSYM};
 use crate::backend::cpu::kf_store::KfStore;
@@ -322,33 +324,34 @@ fn reset_from(core: &mut ParticleCore, pin: &Pinned) {
     }
 }
 
-/// N_eff (70) of the log-weights `logw + lambda ll` (f32, tree sums).
-fn ess_tempered(logw: &[f32], ll: &[f32], lambda: f32) -> f32 {
+/// Candidate tempering exponents per stage: `left 2^(-k/4)`, `k = 0 ..
+/// TEMPER_CANDIDATES - 1` (down to `left / 256`).
+pub const TEMPER_CANDIDATES: usize = 33;
+
+/// N_eff (70) of the log-weights `logw + lambda ll` in f32: the maximum by
+/// the reduction tree, the shifted weights by the integer `exp`
+/// ([`exp_nonpositive`], the shaders' bits), the sums by the tree.
+pub fn ess_tempered(logw: &[f32], ll: &[f32], lambda: f32) -> f32 {
     let x: Vec<f32> = logw.iter().zip(ll).map(|(a, b)| a + lambda * b).collect();
     let m = tree_max(&x);
     if !m.is_finite() {
         return 0.0;
     }
-    let w: Vec<f32> = x.iter().map(|v| (v - m).exp()).collect();
+    let w: Vec<f32> = x.iter().map(|v| exp_nonpositive(v - m)).collect();
     ess(&w)
 }
 
-/// The largest `lambda` in `[0, left]` with `N_eff(logw + lambda ll) >=
-/// target` (bisection, 20 halvings; `left` when it keeps the target).
-fn tempering_step(logw: &[f32], ll: &[f32], left: f32, target: f32) -> f32 {
-    if ess_tempered(logw, ll, left) >= target {
-        return left;
-    }
-    let (mut lo, mut hi) = (0.0f32, left);
-    for _ in 0..20 {
-        let mid = 0.5 * (lo + hi);
-        if ess_tempered(logw, ll, mid) >= target {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    lo
+/// The stage's exponent: the largest candidate `left 2^(-k/4)` with
+/// `N_eff(logw + lambda ll) >= target`, or the smallest candidate when none
+/// keeps it (a fixed grid, so the GPU evaluates the same candidates in one
+/// pass and picks the same one).
+pub fn tempering_step(logw: &[f32], ll: &[f32], left: f32, target: f32) -> f32 {
+    // the multipliers rounded once from f64 (the table a shader is handed)
+    let cand = |k: usize| left * (2.0f64.powf(-(k as f64) / 4.0) as f32);
+    (0..TEMPER_CANDIDATES)
+        .map(cand)
+        .find(|&l| ess_tempered(logw, ll, l) >= target)
+        .unwrap_or_else(|| cand(TEMPER_CANDIDATES - 1))
 }
 
 /// The Liu-West kernel of bandwidth `h` for the particle part (attitude,
