@@ -7,12 +7,12 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use auvnav::bench::{parse_backends, parse_counts, run_grid, BenchOptions, TimingOptions};
-use auvnav::filter::resampling::ResamplingScheme;
-use auvnav::filter::{FilterConfig, GpsMode};
-use auvnav::log::{read_estimates, write_estimates, MissionLog};
-use auvnav::sim::{simulate, Case, Scenario, SimOptions};
-use auvnav::study::run::{run_log, score_options, BackendChoice, InitMode, RunSpec};
-use auvnav::study::{score, RunSummary};
+use auvnav::log::{read_estimates, MissionLog};
+use auvnav::study::cli::RunArgs;
+use auvnav::study::commands::{
+    score_estimates, simulate_to_folder, write_run_folder, SimulatedLog,
+};
+use auvnav::study::run::run_log;
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
@@ -54,35 +54,8 @@ enum Command {
         /// The mission log folder.
         #[arg(long)]
         log: PathBuf,
-        /// ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary or mapr.
-        #[arg(long)]
-        filter: String,
-        /// Particles (particle filters; default: the config's `[particle] particles`, 1000).
-        #[arg(long)]
-        particles: Option<usize>,
-        /// systematic, stratified, multinomial, residual or metropolis
-        /// (default: the config's `[particle] resampling`, systematic).
-        #[arg(long)]
-        resampling: Option<String>,
-        /// auto (a hardware GPU for the bootstrap and MAPR filters, else the CPU, said once), cpu, or
-        /// gpu (any adapter, the software one included); Kalman filters run on the CPU.
-        #[arg(long, default_value = "auto")]
-        backend: String,
-        /// GPS use: fix or pseudorange (default: the config's, fix).
-        #[arg(long)]
-        gps: Option<String>,
-        /// Initial state: sensors (first fix, compass, DVL) or truth (first truth row).
-        #[arg(long, default_value = "sensors")]
-        init: String,
-        /// Seed of the filter's own random numbers.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Filter parameters (TOML; defaults documented in README).
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Estimate output rate (Hz).
-        #[arg(long, default_value_t = 10.0)]
-        rate: f64,
+        #[command(flatten)]
+        options: RunArgs,
         /// Output folder (created).
         #[arg(long)]
         out: PathBuf,
@@ -154,41 +127,8 @@ fn progress(show: bool, what: &str) -> ProgressBar {
     bar
 }
 
-#[allow(clippy::too_many_arguments)]
-fn cmd_run(
-    log_dir: PathBuf,
-    filter: String,
-    particles: Option<usize>,
-    resampling: Option<String>,
-    backend: String,
-    gps: Option<String>,
-    init: String,
-    seed: u64,
-    config: Option<PathBuf>,
-    rate: f64,
-    out: PathBuf,
-    quiet: bool,
-) -> Result<()> {
-    let config = match &config {
-        Some(p) => FilterConfig::from_file(p)?,
-        None => FilterConfig::default(),
-    };
-    let spec = RunSpec {
-        filter,
-        particles: particles.unwrap_or(config.particle.particles),
-        resampling: match resampling {
-            Some(r) => r.parse::<ResamplingScheme>()?,
-            None => config.particle.resampling,
-        },
-        particle: config.particle,
-        backend: backend.parse::<BackendChoice>()?,
-        gps: gps.as_deref().map(str::parse::<GpsMode>).transpose()?,
-        init: init.parse::<InitMode>()?,
-        seed,
-        config,
-        output_rate_hz: rate,
-        ..RunSpec::default()
-    };
+fn cmd_run(log_dir: PathBuf, options: RunArgs, out: PathBuf, quiet: bool) -> Result<()> {
+    let spec = options.to_spec()?;
     let log = MissionLog::read(&log_dir)?;
     let bar = progress(!quiet, &spec.filter);
     let result = run_log(&log, &spec, |done, total| {
@@ -196,9 +136,7 @@ fn cmd_run(
         bar.set_position(done as u64);
     })?;
     bar.finish_and_clear();
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    write_estimates(&out.join("estimate.csv"), &result.rows)?;
-    result.summary.write(&out.join("summary.json"))?;
+    write_run_folder(&out, &result)?;
     if !quiet {
         let s = &result.summary;
         let m = s.metrics.as_ref();
@@ -286,14 +224,8 @@ fn cmd_bench(
 
 fn cmd_score(log_dir: PathBuf, estimate: PathBuf) -> Result<()> {
     let log = MissionLog::read(&log_dir)?;
-    let truth = log
-        .truth
-        .as_deref()
-        .filter(|t| !t.is_empty())
-        .with_context(|| format!("{}: scoring needs truth.csv", log_dir.display()))?;
     let rows = read_estimates(&estimate)?;
-    let (metrics, _) = score(truth, &rows, None, &score_options(&log.meta))?;
-    println!("{}", RunSummary::from_metrics(Some(metrics)).to_json()?);
+    println!("{}", score_estimates(&log, &log_dir, &rows)?.to_json()?);
     Ok(())
 }
 
@@ -308,17 +240,12 @@ fn main() -> Result<()> {
             out,
             quiet,
         } => {
-            let sc = Scenario::from_name_or_file(&scenario)?;
-            let opts = SimOptions {
-                case: Case::from_number(case)?,
-                seed: seed.unwrap_or(sc.seed),
-                noise: !noise_free,
-                progress: !quiet,
-            };
             let t0 = Instant::now();
-            let log = simulate(&sc, &opts)?;
-            log.write(&out)
-                .with_context(|| format!("writing the mission log to {}", out.display()))?;
+            let SimulatedLog {
+                scenario: sc,
+                options: opts,
+                log,
+            } = simulate_to_folder(&scenario, case, seed, noise_free, !quiet, &out)?;
             if !quiet {
                 let s = auvnav::sim::log_summary(&log);
                 eprintln!(
@@ -336,20 +263,10 @@ fn main() -> Result<()> {
         }
         Command::Run {
             log,
-            filter,
-            particles,
-            resampling,
-            backend,
-            gps,
-            init,
-            seed,
-            config,
-            rate,
+            options,
             out,
             quiet,
-        } => cmd_run(
-            log, filter, particles, resampling, backend, gps, init, seed, config, rate, out, quiet,
-        )?,
+        } => cmd_run(log, options, out, quiet)?,
         Command::Score { log, estimate } => cmd_score(log, estimate)?,
         Command::Bench {
             filter,

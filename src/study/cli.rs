@@ -15,10 +15,96 @@ use std::path::PathBuf;
 
 use super::montecarlo::{run_study, Shard, StudyOptions, DEFAULT_BATCH};
 use super::report::{report, ReportOptions};
-use super::run::{BackendChoice, InitMode};
+use super::run::{BackendChoice, InitMode, RunSpec};
 use crate::filter::resampling::ResamplingScheme;
 use crate::filter::{FilterConfig, GpsMode};
 use crate::Result;
+
+/// `--backend`'s default (`run`, `montecarlo` and the bindings).
+pub const DEFAULT_BACKEND: &str = "auto";
+/// `--init`'s default (`run`, `montecarlo` and the bindings).
+pub const DEFAULT_INIT: &str = "sensors";
+/// `auvnav run --seed`'s default: the seed of the filter's own random numbers.
+pub const DEFAULT_SEED: u64 = 1;
+/// `--rate`'s default: the estimate output rate (Hz).
+pub const DEFAULT_RATE_HZ: f64 = 10.0;
+
+/// The filter options of `auvnav run` as the user writes them, with the
+/// CLI's defaults; the Python and C bindings take the same names and
+/// defaults, so that the same options give the same filter.
+#[derive(Debug, Clone, PartialEq, clap::Args)]
+pub struct RunArgs {
+    /// ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary or mapr.
+    #[arg(long)]
+    pub filter: String,
+    /// Particles (particle filters; default: the config's `[particle] particles`, 1000).
+    #[arg(long)]
+    pub particles: Option<usize>,
+    /// systematic, stratified, multinomial, residual or metropolis
+    /// (default: the config's `[particle] resampling`, systematic).
+    #[arg(long)]
+    pub resampling: Option<String>,
+    /// auto (a hardware GPU for the bootstrap and MAPR filters, else the CPU, said once), cpu, or
+    /// gpu (any adapter, the software one included); Kalman filters run on the CPU.
+    #[arg(long, default_value = DEFAULT_BACKEND)]
+    pub backend: String,
+    /// GPS use: fix or pseudorange (default: the config's, fix).
+    #[arg(long)]
+    pub gps: Option<String>,
+    /// Initial state: sensors (first fix, compass, DVL) or truth (first truth row).
+    #[arg(long, default_value = DEFAULT_INIT)]
+    pub init: String,
+    /// Seed of the filter's own random numbers.
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    pub seed: u64,
+    /// Filter parameters (TOML; defaults documented in README).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Estimate output rate (Hz).
+    #[arg(long, default_value_t = DEFAULT_RATE_HZ)]
+    pub rate: f64,
+}
+
+impl RunArgs {
+    /// The options for `filter` with every other option at its default.
+    pub fn new(filter: &str) -> Self {
+        RunArgs {
+            filter: filter.to_string(),
+            particles: None,
+            resampling: None,
+            backend: DEFAULT_BACKEND.to_string(),
+            gps: None,
+            init: DEFAULT_INIT.to_string(),
+            seed: DEFAULT_SEED,
+            config: None,
+            rate: DEFAULT_RATE_HZ,
+        }
+    }
+
+    /// The run these options ask for: the config file read, the names
+    /// parsed (errors name the option and what it accepts).
+    pub fn to_spec(&self) -> Result<RunSpec> {
+        let config = match &self.config {
+            Some(p) => FilterConfig::from_file(p)?,
+            None => FilterConfig::default(),
+        };
+        Ok(RunSpec {
+            filter: self.filter.clone(),
+            particles: self.particles.unwrap_or(config.particle.particles),
+            resampling: match &self.resampling {
+                Some(r) => r.parse::<ResamplingScheme>()?,
+                None => config.particle.resampling,
+            },
+            particle: config.particle,
+            backend: self.backend.parse::<BackendChoice>()?,
+            gps: self.gps.as_deref().map(str::parse::<GpsMode>).transpose()?,
+            init: self.init.parse::<InitMode>()?,
+            seed: self.seed,
+            config,
+            output_rate_hz: self.rate,
+        })
+    }
+}
 
 /// `auvnav montecarlo` (SPEC, "CLI contract").
 #[derive(Debug, Clone, PartialEq, clap::Args)]
@@ -45,13 +131,13 @@ pub struct MontecarloArgs {
     pub resampling: Option<String>,
     /// auto (a hardware GPU for the bootstrap and MAPR filters, else the CPU, said once), cpu, or
     /// gpu (any adapter, the software one included); Kalman filters run on the CPU.
-    #[arg(long, default_value = "auto")]
+    #[arg(long, default_value = DEFAULT_BACKEND)]
     pub backend: String,
     /// GPS use: fix or pseudorange (default: the config's, fix).
     #[arg(long)]
     pub gps: Option<String>,
     /// Initial state: sensors or truth.
-    #[arg(long, default_value = "sensors")]
+    #[arg(long, default_value = DEFAULT_INIT)]
     pub init: String,
     /// Base seed (default: the scenario's).
     #[arg(long)]
@@ -60,7 +146,7 @@ pub struct MontecarloArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Estimate output rate of each run (Hz).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = DEFAULT_RATE_HZ)]
     pub rate: f64,
     /// Rate of the error series kept per run for the figures (Hz).
     #[arg(long, default_value_t = 1.0)]

@@ -6,9 +6,11 @@ pub mod aggregate;
 #[cfg(feature = "gpu")]
 pub mod batch;
 pub mod cli;
+pub mod commands;
 pub mod figures;
 #[cfg(feature = "gpu")]
 mod gpu_study;
+pub mod host;
 pub mod metrics;
 pub mod montecarlo;
 pub mod records;

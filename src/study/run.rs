@@ -77,7 +77,7 @@ impl FromStr for BackendChoice {
 }
 
 /// Everything `auvnav run` is told.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSpec {
     /// Filter name: ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary, mapr.
     pub filter: String,
@@ -318,6 +318,33 @@ pub fn score_options(meta: &MissionMeta) -> ScoreOptions {
     }
 }
 
+/// A navigator as `run` starts it, before the first sample.
+pub struct StartedRun {
+    /// The filter `spec.filter` from the initial state, in a navigator with
+    /// the default [`NavigatorConfig`].
+    pub nav: Navigator,
+    /// `cpu` or `gpu`.
+    pub backend: String,
+    /// The GPU adapter, when on the GPU.
+    pub adapter: Option<super::summary::AdapterSummary>,
+}
+
+/// The navigator `run` replays a log through: the filter `spec.filter`
+/// built from `init` and the log's metadata (what the bindings' navigator
+/// handles start from too).
+pub fn start_navigator(
+    spec: &RunSpec,
+    init: &InitialState,
+    meta: &MissionMeta,
+) -> Result<StartedRun> {
+    let built = build_filter(spec, init, meta)?;
+    Ok(StartedRun {
+        nav: Navigator::new(built.filter, NavigatorConfig::default())?,
+        backend: built.backend,
+        adapter: built.adapter,
+    })
+}
+
 /// Run `spec` over `log`; `on_progress(done, total)` follows the samples.
 pub fn run_log(
     log: &MissionLog,
@@ -325,8 +352,11 @@ pub fn run_log(
     on_progress: impl FnMut(usize, usize),
 ) -> Result<RunResult> {
     let init = initial_state(log, spec.init, &spec.config)?;
-    let built = build_filter(spec, &init, &log.meta)?;
-    let mut nav = Navigator::new(built.filter, NavigatorConfig::default())?;
+    let StartedRun {
+        mut nav,
+        backend,
+        adapter,
+    } = start_navigator(spec, &init, &log.meta)?;
     let out = replay(&mut nav, log, spec.output_rate_hz, on_progress)?;
     let done = FinishedRun {
         estimates: out.estimates,
@@ -335,8 +365,8 @@ pub fn run_log(
         nav_stats: nav.stats(),
         wall_s: out.wall_s,
         steps: out.steps,
-        backend: built.backend,
-        adapter: built.adapter,
+        backend,
+        adapter,
     };
     finish_run(log, spec, done)
 }

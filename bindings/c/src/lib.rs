@@ -1,0 +1,510 @@
+//! The C ABI of auvnav (header `include/auvnav.h`, generated from this
+//! crate by cbindgen): an opaque navigator handle created from a mission log
+//! folder or from `mission.toml` text and an initial state, one push
+//! function per sensor stream, the estimate into the caller's struct, a
+//! snapshot into the caller's buffer and a restore from it. Every function
+//! returns an [`AuvnavStatus`] and no panic crosses the boundary.
+
+pub mod guard;
+pub mod types;
+
+use std::os::raw::c_char;
+use std::path::Path;
+
+use auvnav::study::cli::{RunArgs, DEFAULT_SEED};
+use auvnav::study::host::{sample_from_values, HostInitial, HostNavigator, PushOutcome};
+
+use guard::{guarded, last_error_ptr, opt_str, req_str, set_last_error, Failure};
+pub use types::{
+    AuvnavCompass, AuvnavDepth, AuvnavDvl, AuvnavEstimate, AuvnavGps, AuvnavGpsFix, AuvnavImu,
+    AuvnavInitialState, AuvnavOptions, AuvnavStats, AuvnavStatus,
+};
+
+/// A navigator handle (opaque to C): create it with
+/// `auvnav_navigator_from_log`, `auvnav_navigator_new` or `auvnav_restore`,
+/// free it with `auvnav_navigator_free`. One thread at a time may use a handle.
+pub struct AuvnavNavigator {
+    host: HostNavigator,
+    poisoned: bool,
+}
+
+/// Run `body` on the handle `nav` (NULL and poisoned handles refused; a
+/// panic poisons it).
+unsafe fn with_nav(
+    nav: *mut AuvnavNavigator,
+    body: impl FnOnce(&mut HostNavigator) -> Result<AuvnavStatus, Failure>,
+) -> AuvnavStatus {
+    guarded(
+        || {
+            let h = nav.as_mut().ok_or_else(|| Failure::null("nav"))?;
+            if h.poisoned {
+                return Err(Failure::new(
+                    AuvnavStatus::ErrPoisoned,
+                    "this handle was poisoned by an earlier internal error; free it",
+                ));
+            }
+            body(&mut h.host)
+        },
+        || {
+            if let Some(h) = nav.as_mut() {
+                h.poisoned = true;
+            }
+        },
+    )
+}
+
+/// Store a new handle around `host` in `*out`.
+unsafe fn hand_out(
+    out: *mut *mut AuvnavNavigator,
+    host: HostNavigator,
+) -> Result<AuvnavStatus, Failure> {
+    *out = Box::into_raw(Box::new(AuvnavNavigator {
+        host,
+        poisoned: false,
+    }));
+    Ok(AuvnavStatus::Ok)
+}
+
+/// `auvnav run`'s options for `filter` from `o` (NULL: the defaults).
+unsafe fn run_args(filter: &str, o: *const AuvnavOptions) -> Result<RunArgs, Failure> {
+    let mut a = RunArgs::new(filter);
+    let Some(o) = o.as_ref() else {
+        return Ok(a);
+    };
+    if o.particles > 0 {
+        a.particles = Some(usize::try_from(o.particles).map_err(|_| {
+            Failure::new(
+                AuvnavStatus::ErrArgument,
+                format!("`particles` = {} does not fit this machine", o.particles),
+            )
+        })?);
+    }
+    a.resampling = opt_str(o.resampling, "resampling")?.map(str::to_string);
+    if let Some(b) = opt_str(o.backend, "backend")? {
+        a.backend = b.to_string();
+    }
+    a.gps = opt_str(o.gps, "gps")?.map(str::to_string);
+    if let Some(i) = opt_str(o.init, "init")? {
+        a.init = i.to_string();
+    }
+    a.seed = o.seed;
+    a.config = opt_str(o.config, "config")?.map(Into::into);
+    Ok(a)
+}
+
+/// The options `auvnav run` uses when given none: particles and resampling
+/// from the config, backend auto, GPS from the config, init sensors, seed 1,
+/// no config file.
+#[no_mangle]
+pub extern "C" fn auvnav_options_default() -> AuvnavOptions {
+    AuvnavOptions {
+        particles: 0,
+        resampling: std::ptr::null(),
+        backend: std::ptr::null(),
+        gps: std::ptr::null(),
+        init: std::ptr::null(),
+        seed: DEFAULT_SEED,
+        config: std::ptr::null(),
+    }
+}
+
+/// Create the navigator `auvnav run --log LOG_DIR --filter FILTER` replays
+/// the log through (its initial state from `options->init`, the log's
+/// mission.toml for the sensor noise), before its first sample; samples
+/// older than its time (`auvnav_time`) are late. `options` may be NULL (the
+/// defaults). On success `*out` holds the handle.
+///
+/// # Safety
+/// `log_dir` and `filter` are NUL-terminated strings, `options` is NULL or
+/// valid, `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_navigator_from_log(
+    log_dir: *const c_char,
+    filter: *const c_char,
+    options: *const AuvnavOptions,
+    out: *mut *mut AuvnavNavigator,
+) -> AuvnavStatus {
+    guarded(
+        || {
+            if out.is_null() {
+                return Err(Failure::null("out"));
+            }
+            let dir = req_str(log_dir, "log_dir")?;
+            let args = run_args(req_str(filter, "filter")?, options)?;
+            hand_out(out, HostNavigator::from_log(Path::new(dir), &args)?)
+        },
+        || {},
+    )
+}
+
+/// Create a navigator from the text of a mission.toml (sensor noise
+/// figures, gravity, field) and an initial state; `options->init` is not
+/// used. `options` may be NULL. On success `*out` holds the handle.
+///
+/// # Safety
+/// `filter` and `mission_toml` are NUL-terminated strings, `initial` is
+/// valid, `options` is NULL or valid, `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_navigator_new(
+    filter: *const c_char,
+    mission_toml: *const c_char,
+    initial: *const AuvnavInitialState,
+    options: *const AuvnavOptions,
+    out: *mut *mut AuvnavNavigator,
+) -> AuvnavStatus {
+    guarded(
+        || {
+            if out.is_null() {
+                return Err(Failure::null("out"));
+            }
+            let s = initial.as_ref().ok_or_else(|| Failure::null("initial"))?;
+            let init = HostInitial {
+                t: s.t,
+                pos: [s.x, s.y, s.z],
+                q: [s.qw, s.qx, s.qy, s.qz],
+                vel: [s.u, s.v, s.w],
+                cov: s.has_cov.then_some(s.cov),
+            };
+            let args = run_args(req_str(filter, "filter")?, options)?;
+            let toml = req_str(mission_toml, "mission_toml")?;
+            hand_out(out, HostNavigator::from_mission(toml, &init, &args)?)
+        },
+        || {},
+    )
+}
+
+/// Free a handle (NULL is allowed).
+///
+/// # Safety
+/// `nav` is NULL or a handle not yet freed.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_navigator_free(nav: *mut AuvnavNavigator) {
+    if !nav.is_null() {
+        // Dropping the filter cannot panic in practice; never unwind into C.
+        let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            drop(Box::from_raw(nav));
+        }));
+    }
+}
+
+/// Push `values` (one CSV row of `stream`) read from the C row at `row`.
+unsafe fn push_row<R>(
+    nav: *mut AuvnavNavigator,
+    row: *const R,
+    stream: &str,
+    values: impl FnOnce(&R) -> Vec<f64>,
+) -> AuvnavStatus {
+    with_nav(nav, |host| {
+        let r = row.as_ref().ok_or_else(|| Failure::null("row"))?;
+        let sample = sample_from_values(stream, &values(r))?;
+        let now = host.navigator().time();
+        let (status, what) = match host.push(sample)? {
+            PushOutcome::Accepted => return Ok(AuvnavStatus::Ok),
+            PushOutcome::LateApplied => (
+                AuvnavStatus::LateApplied,
+                "older than the filter's time: applied at the current time",
+            ),
+            PushOutcome::LateDropped => (
+                AuvnavStatus::LateDropped,
+                "older than the filter's time: dropped",
+            ),
+            PushOutcome::NonFinite => (
+                AuvnavStatus::NonFinite,
+                "holds a NaN or an infinity: not used",
+            ),
+        };
+        set_last_error(&format!(
+            "{stream} sample at t = {} s (filter time {now} s) {what}",
+            sample.t()
+        ));
+        Ok(status)
+    })
+}
+
+/// Push one IMU sample (`imu.csv`'s row). Samples may come in any
+/// interleaving of streams; the IMU is the navigator's clock.
+///
+/// # Safety
+/// `nav` is a live handle, `row` is valid.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_push_imu(
+    nav: *mut AuvnavNavigator,
+    row: *const AuvnavImu,
+) -> AuvnavStatus {
+    push_row(nav, row, "imu", |r| {
+        vec![r.t, r.ax, r.ay, r.az, r.gx, r.gy, r.gz]
+    })
+}
+
+/// Push one compass sample (`compass.csv`'s row).
+///
+/// # Safety
+/// `nav` is a live handle, `row` is valid.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_push_compass(
+    nav: *mut AuvnavNavigator,
+    row: *const AuvnavCompass,
+) -> AuvnavStatus {
+    push_row(nav, row, "compass", |r| {
+        vec![r.t, r.roll, r.pitch, r.bx, r.by, r.bz]
+    })
+}
+
+/// Push one DVL sample (`dvl.csv`'s row).
+///
+/// # Safety
+/// `nav` is a live handle, `row` is valid.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_push_dvl(
+    nav: *mut AuvnavNavigator,
+    row: *const AuvnavDvl,
+) -> AuvnavStatus {
+    push_row(nav, row, "dvl", |r| vec![r.t, r.b1, r.b2, r.b3, r.b4])
+}
+
+/// Push one satellite's pseudo-range (`gps.csv`'s row); rows with equal `t`
+/// form one epoch.
+///
+/// # Safety
+/// `nav` is a live handle, `row` is valid.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_push_gps(
+    nav: *mut AuvnavNavigator,
+    row: *const AuvnavGps,
+) -> AuvnavStatus {
+    push_row(nav, row, "gps", |r| {
+        vec![r.t, f64::from(r.sat), r.sx, r.sy, r.sz, r.pr]
+    })
+}
+
+/// Push one GPS position fix (`gps_fix.csv`'s row).
+///
+/// # Safety
+/// `nav` is a live handle, `row` is valid.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_push_gps_fix(
+    nav: *mut AuvnavNavigator,
+    row: *const AuvnavGpsFix,
+) -> AuvnavStatus {
+    push_row(nav, row, "gps_fix", |r| {
+        vec![r.t, r.x, r.y, r.z, r.sigma_h, r.sigma_v]
+    })
+}
+
+/// Push one depth sample (`depth.csv`'s row).
+///
+/// # Safety
+/// `nav` is a live handle, `row` is valid.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_push_depth(
+    nav: *mut AuvnavNavigator,
+    row: *const AuvnavDepth,
+) -> AuvnavStatus {
+    push_row(nav, row, "depth", |r| vec![r.t, r.z])
+}
+
+/// Process everything buffered (end of stream): measurements after the last
+/// IMU sample are applied, predicting with that sample held.
+///
+/// # Safety
+/// `nav` is a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_flush(nav: *mut AuvnavNavigator) -> AuvnavStatus {
+    with_nav(nav, |host| {
+        host.navigator_mut().flush()?;
+        Ok(AuvnavStatus::Ok)
+    })
+}
+
+/// The filter's time (s) into `*t`.
+///
+/// # Safety
+/// `nav` is a live handle, `t` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_time(nav: *mut AuvnavNavigator, t: *mut f64) -> AuvnavStatus {
+    with_nav(nav, |host| {
+        let t = t.as_mut().ok_or_else(|| Failure::null("t"))?;
+        *t = host.navigator().time();
+        Ok(AuvnavStatus::Ok)
+    })
+}
+
+/// The estimate at the filter's time into `*out`. (A particle filter moves
+/// its f32 position reference to the mean here, as `auvnav run` does at each
+/// output instant, so read it at the instants you want it.)
+///
+/// # Safety
+/// `nav` is a live handle, `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_estimate(
+    nav: *mut AuvnavNavigator,
+    out: *mut AuvnavEstimate,
+) -> AuvnavStatus {
+    with_nav(nav, |host| {
+        let out = out.as_mut().ok_or_else(|| Failure::null("out"))?;
+        let e = host.navigator().estimate();
+        let r = e.to_row();
+        let mut est = AuvnavEstimate {
+            t: r.t,
+            x: r.pos[0],
+            y: r.pos[1],
+            z: r.pos[2],
+            qw: r.q[0],
+            qx: r.q[1],
+            qy: r.q[2],
+            qz: r.q[3],
+            u: r.vel[0],
+            v: r.vel[1],
+            w: r.vel[2],
+            sx: r.sigma_pos[0],
+            sy: r.sigma_pos[1],
+            sz: r.sigma_pos[2],
+            su: r.sigma_vel[0],
+            sv: r.sigma_vel[1],
+            sw: r.sigma_vel[2],
+            ess: r.ess.unwrap_or(f64::NAN),
+            has_ess: r.ess.is_some(),
+            cov_pos: [0.0; 9],
+            cov_vel: [0.0; 9],
+            cov_nav: [f64::NAN; 81],
+            has_cov_nav: e.cov_nav.is_some(),
+        };
+        // nalgebra stores columns first: the transpose's storage is row-major.
+        est.cov_pos
+            .copy_from_slice(e.cov_pos.transpose().as_slice());
+        est.cov_vel
+            .copy_from_slice(e.cov_vel.transpose().as_slice());
+        if let Some(c) = &e.cov_nav {
+            est.cov_nav.copy_from_slice(c.transpose().as_slice());
+        }
+        *out = est;
+        Ok(AuvnavStatus::Ok)
+    })
+}
+
+/// The navigator's counters into `*out`.
+///
+/// # Safety
+/// `nav` is a live handle, `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_stats(
+    nav: *mut AuvnavNavigator,
+    out: *mut AuvnavStats,
+) -> AuvnavStatus {
+    with_nav(nav, |host| {
+        let out = out.as_mut().ok_or_else(|| Failure::null("out"))?;
+        let s = host.navigator().stats();
+        *out = AuvnavStats {
+            pushed: s.pushed,
+            imu_samples: s.imu_samples,
+            measurements: s.measurements,
+            late_applied: s.late_applied,
+            late_dropped: s.late_dropped,
+            nonfinite: s.nonfinite,
+        };
+        Ok(AuvnavStatus::Ok)
+    })
+}
+
+/// The handle's whole state as NUL-terminated JSON text into `buf`
+/// (`capacity` bytes): the filter, its options and initial state, and the
+/// navigator's buffer, every number bit-exact. `*len` (when `len` is not
+/// NULL) receives the text's length without the NUL; when
+/// `capacity <= length` nothing is written and the status is
+/// `AUVNAV_STATUS_ERR_BUFFER_TOO_SMALL` (call with `buf = NULL`,
+/// `capacity = 0` to learn the size).
+///
+/// # Safety
+/// `nav` is a live handle, `buf` has `capacity` writable bytes (or is NULL
+/// with `capacity` 0), `len` is NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_snapshot(
+    nav: *mut AuvnavNavigator,
+    buf: *mut c_char,
+    capacity: usize,
+    len: *mut usize,
+) -> AuvnavStatus {
+    with_nav(nav, |host| {
+        let text = host.snapshot()?;
+        if let Some(l) = len.as_mut() {
+            *l = text.len();
+        }
+        if buf.is_null() || capacity <= text.len() {
+            return Err(Failure::new(
+                AuvnavStatus::ErrBufferTooSmall,
+                format!(
+                    "the snapshot needs {} bytes (its text and a NUL); the buffer has {capacity}",
+                    text.len() + 1
+                ),
+            ));
+        }
+        std::ptr::copy_nonoverlapping(text.as_ptr(), buf.cast::<u8>(), text.len());
+        *buf.add(text.len()) = 0;
+        Ok(AuvnavStatus::Ok)
+    })
+}
+
+/// A new handle from a snapshot's text (`auvnav_snapshot`): the filter
+/// rebuilt with its options, its state restored; it continues with the
+/// estimates the snapshotted handle would give.
+///
+/// # Safety
+/// `snapshot` is a NUL-terminated string, `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn auvnav_restore(
+    snapshot: *const c_char,
+    out: *mut *mut AuvnavNavigator,
+) -> AuvnavStatus {
+    guarded(
+        || {
+            if out.is_null() {
+                return Err(Failure::null("out"));
+            }
+            let text = req_str(snapshot, "snapshot")?;
+            hand_out(out, HostNavigator::restore(text)?)
+        },
+        || {},
+    )
+}
+
+/// The message of this thread's last non-zero status (an empty string
+/// before any); valid until the next call that fails on this thread.
+#[no_mangle]
+pub extern "C" fn auvnav_last_error() -> *const c_char {
+    last_error_ptr()
+}
+
+/// The name of a status code (`"AUVNAV_STATUS_OK"`, ...), a static string;
+/// `"AUVNAV_STATUS_UNKNOWN"` for a value that is not a status.
+#[no_mangle]
+pub extern "C" fn auvnav_status_name(status: i32) -> *const c_char {
+    use AuvnavStatus::*;
+    let known = [
+        Ok,
+        LateApplied,
+        LateDropped,
+        NonFinite,
+        ErrNull,
+        ErrArgument,
+        ErrIo,
+        ErrFilter,
+        ErrBufferTooSmall,
+        ErrPanic,
+        ErrPoisoned,
+    ];
+    let name = match known.into_iter().find(|s| *s as i32 == status) {
+        Some(Ok) => c"AUVNAV_STATUS_OK",
+        Some(LateApplied) => c"AUVNAV_STATUS_LATE_APPLIED",
+        Some(LateDropped) => c"AUVNAV_STATUS_LATE_DROPPED",
+        Some(NonFinite) => c"AUVNAV_STATUS_NON_FINITE",
+        Some(ErrNull) => c"AUVNAV_STATUS_ERR_NULL",
+        Some(ErrArgument) => c"AUVNAV_STATUS_ERR_ARGUMENT",
+        Some(ErrIo) => c"AUVNAV_STATUS_ERR_IO",
+        Some(ErrFilter) => c"AUVNAV_STATUS_ERR_FILTER",
+        Some(ErrBufferTooSmall) => c"AUVNAV_STATUS_ERR_BUFFER_TOO_SMALL",
+        Some(ErrPanic) => c"AUVNAV_STATUS_ERR_PANIC",
+        Some(ErrPoisoned) => c"AUVNAV_STATUS_ERR_POISONED",
+        None => c"AUVNAV_STATUS_UNKNOWN",
+    };
+    name.as_ptr()
+}
