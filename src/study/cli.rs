@@ -280,3 +280,44 @@ pub fn run_report_cli(args: ReportArgs) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct RunOnly {
+        #[command(flatten)]
+        run: RunArgs,
+    }
+
+    #[test]
+    fn run_args_new_has_the_cli_defaults() {
+        // The bindings build their options with RunArgs::new; the CLI's
+        // are what clap makes of the same struct with only --filter given.
+        let parsed = RunOnly::try_parse_from(["auvnav", "--filter", "mapr"])
+            .expect("--filter alone parses")
+            .run;
+        assert_eq!(parsed, RunArgs::new("mapr"));
+        let spec = parsed.to_spec().expect("the defaults make a spec");
+        assert_eq!(spec.particles, FilterConfig::default().particle.particles);
+        assert_eq!(spec.backend, BackendChoice::Auto);
+        assert_eq!(spec.init, InitMode::Sensors);
+        assert_eq!((spec.seed, spec.output_rate_hz), (1, 10.0));
+    }
+
+    #[test]
+    fn run_args_errors_name_the_option() {
+        let mut a = RunArgs::new("ekf");
+        a.init = "gps".into();
+        let e = a.to_spec().expect_err("init gps is refused").to_string();
+        assert!(
+            e.contains("`init`") && e.contains("sensors or truth"),
+            "{e}"
+        );
+        a = RunArgs::new("ekf");
+        a.resampling = Some("lottery".into());
+        assert!(a.to_spec().is_err());
+    }
+}
