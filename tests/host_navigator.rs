@@ -100,7 +100,7 @@ fn mission_toml_start_equals_the_log_start_and_snapshots_restore_from_text() {
     let dir = tempfile::tempdir().unwrap();
     let log = quick(dir.path());
     let mut truth_args = RunArgs::new("ukf");
-    truth_args.init = "truth".into();
+    truth_args.options.init = "truth".into();
     let mut by_log = HostNavigator::from_log(dir.path(), &truth_args).unwrap();
     let tr = log.truth.as_ref().unwrap()[0];
     let init = HostInitial {

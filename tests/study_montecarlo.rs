@@ -266,7 +266,7 @@ fn the_cli_arguments_parse_into_options() {
     bad.shard = Some("9/8".into());
     assert!(bad.to_options().unwrap_err().to_string().contains("shard"));
     bad.shard = None;
-    bad.backend = "tpu".into();
+    bad.options.backend = "tpu".into();
     assert!(bad
         .to_options()
         .unwrap_err()

@@ -29,17 +29,10 @@ pub const DEFAULT_SEED: u64 = 1;
 /// `--rate`'s default: the estimate output rate (Hz).
 pub const DEFAULT_RATE_HZ: f64 = 10.0;
 
-/// The filter options of `auvnav run` as the user writes them, with the
-/// CLI's defaults; the Python and C bindings take the same names and
-/// defaults, so that the same options give the same filter.
+/// The options `run` and `montecarlo` share: how each filter runs, as the
+/// user writes them, with the CLI's defaults.
 #[derive(Debug, Clone, PartialEq, clap::Args)]
-pub struct RunArgs {
-    /// ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary or mapr.
-    #[arg(long)]
-    pub filter: String,
-    /// Particles (particle filters; default: the config's `[particle] particles`, 1000).
-    #[arg(long)]
-    pub particles: Option<usize>,
+pub struct FilterArgs {
     /// systematic, stratified, multinomial, residual or metropolis
     /// (default: the config's `[particle] resampling`, systematic).
     #[arg(long)]
@@ -54,9 +47,6 @@ pub struct RunArgs {
     /// Initial state: sensors (first fix, compass, DVL) or truth (first truth row).
     #[arg(long, default_value = DEFAULT_INIT)]
     pub init: String,
-    /// Seed of the filter's own random numbers.
-    #[arg(long, default_value_t = DEFAULT_SEED)]
-    pub seed: u64,
     /// Filter parameters (TOML; defaults documented in README).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -65,43 +55,102 @@ pub struct RunArgs {
     pub rate: f64,
 }
 
+impl Default for FilterArgs {
+    fn default() -> Self {
+        FilterArgs {
+            resampling: None,
+            backend: DEFAULT_BACKEND.to_string(),
+            gps: None,
+            init: DEFAULT_INIT.to_string(),
+            config: None,
+            rate: DEFAULT_RATE_HZ,
+        }
+    }
+}
+
+/// [`FilterArgs`] parsed: the config file read, the names checked.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParsedFilterArgs {
+    /// The filter parameters (`--config`, else the defaults).
+    pub config: FilterConfig,
+    /// `--resampling`, else the config's.
+    pub resampling: ResamplingScheme,
+    /// `--backend`.
+    pub backend: BackendChoice,
+    /// `--gps`, when given.
+    pub gps: Option<GpsMode>,
+    /// `--init`.
+    pub init: InitMode,
+    /// `--rate` (Hz).
+    pub output_rate_hz: f64,
+}
+
+impl FilterArgs {
+    /// Read the config file and parse the names (errors name the option
+    /// and what it accepts).
+    pub fn parse(&self) -> Result<ParsedFilterArgs> {
+        let config = match &self.config {
+            Some(p) => FilterConfig::from_file(p)?,
+            None => FilterConfig::default(),
+        };
+        Ok(ParsedFilterArgs {
+            resampling: match &self.resampling {
+                Some(r) => r.parse::<ResamplingScheme>()?,
+                None => config.particle.resampling,
+            },
+            backend: self.backend.parse::<BackendChoice>()?,
+            gps: self.gps.as_deref().map(str::parse::<GpsMode>).transpose()?,
+            init: self.init.parse::<InitMode>()?,
+            config,
+            output_rate_hz: self.rate,
+        })
+    }
+}
+
+/// The options of `auvnav run` (all but `--log`, `--out`, `--quiet`); the
+/// Python and C bindings take the same names and defaults, so that the same
+/// options give the same filter.
+#[derive(Debug, Clone, PartialEq, clap::Args)]
+pub struct RunArgs {
+    /// ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary or mapr.
+    #[arg(long)]
+    pub filter: String,
+    /// Particles (particle filters; default: the config's `[particle] particles`, 1000).
+    #[arg(long)]
+    pub particles: Option<usize>,
+    /// Resampling, backend, GPS use, initial state, config, output rate.
+    #[command(flatten)]
+    pub options: FilterArgs,
+    /// Seed of the filter's own random numbers.
+    #[arg(long, default_value_t = DEFAULT_SEED)]
+    pub seed: u64,
+}
+
 impl RunArgs {
     /// The options for `filter` with every other option at its default.
     pub fn new(filter: &str) -> Self {
         RunArgs {
             filter: filter.to_string(),
             particles: None,
-            resampling: None,
-            backend: DEFAULT_BACKEND.to_string(),
-            gps: None,
-            init: DEFAULT_INIT.to_string(),
+            options: FilterArgs::default(),
             seed: DEFAULT_SEED,
-            config: None,
-            rate: DEFAULT_RATE_HZ,
         }
     }
 
-    /// The run these options ask for: the config file read, the names
-    /// parsed (errors name the option and what it accepts).
+    /// The run these options ask for (errors name the option at fault).
     pub fn to_spec(&self) -> Result<RunSpec> {
-        let config = match &self.config {
-            Some(p) => FilterConfig::from_file(p)?,
-            None => FilterConfig::default(),
-        };
+        let o = self.options.parse()?;
         Ok(RunSpec {
             filter: self.filter.clone(),
-            particles: self.particles.unwrap_or(config.particle.particles),
-            resampling: match &self.resampling {
-                Some(r) => r.parse::<ResamplingScheme>()?,
-                None => config.particle.resampling,
-            },
-            particle: config.particle,
-            backend: self.backend.parse::<BackendChoice>()?,
-            gps: self.gps.as_deref().map(str::parse::<GpsMode>).transpose()?,
-            init: self.init.parse::<InitMode>()?,
+            particles: self.particles.unwrap_or(o.config.particle.particles),
+            resampling: o.resampling,
+            particle: o.config.particle,
+            backend: o.backend,
+            gps: o.gps,
+            init: o.init,
             seed: self.seed,
-            config,
-            output_rate_hz: self.rate,
+            config: o.config,
+            output_rate_hz: o.output_rate_hz,
         })
     }
 }
@@ -125,29 +174,12 @@ pub struct MontecarloArgs {
     /// default: the config's `[particle] particles`, 1000).
     #[arg(long, value_delimiter = ',')]
     pub particles: Option<Vec<usize>>,
-    /// systematic, stratified, multinomial, residual or metropolis
-    /// (default: the config's `[particle] resampling`, systematic).
-    #[arg(long)]
-    pub resampling: Option<String>,
-    /// auto (a hardware GPU for the bootstrap and MAPR filters, else the CPU, said once), cpu, or
-    /// gpu (any adapter, the software one included); Kalman filters run on the CPU.
-    #[arg(long, default_value = DEFAULT_BACKEND)]
-    pub backend: String,
-    /// GPS use: fix or pseudorange (default: the config's, fix).
-    #[arg(long)]
-    pub gps: Option<String>,
-    /// Initial state: sensors or truth.
-    #[arg(long, default_value = DEFAULT_INIT)]
-    pub init: String,
+    /// Resampling, backend, GPS use, initial state, config, output rate.
+    #[command(flatten)]
+    pub options: FilterArgs,
     /// Base seed (default: the scenario's).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Filter parameters (TOML).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Estimate output rate of each run (Hz).
-    #[arg(long, default_value_t = DEFAULT_RATE_HZ)]
-    pub rate: f64,
     /// Rate of the error series kept per run for the figures (Hz).
     #[arg(long, default_value_t = 1.0)]
     pub series_rate: f64,
@@ -192,10 +224,7 @@ pub struct ReportArgs {
 impl MontecarloArgs {
     /// The study options these arguments ask for.
     pub fn to_options(&self) -> Result<StudyOptions> {
-        let config = match &self.config {
-            Some(p) => FilterConfig::from_file(p)?,
-            None => FilterConfig::default(),
-        };
+        let o = self.options.parse()?;
         Ok(StudyOptions {
             scenario: self.scenario.clone(),
             cases: self.cases.clone(),
@@ -204,17 +233,14 @@ impl MontecarloArgs {
             particles: self
                 .particles
                 .clone()
-                .unwrap_or_else(|| vec![config.particle.particles]),
-            resampling: match &self.resampling {
-                Some(r) => r.parse::<ResamplingScheme>()?,
-                None => config.particle.resampling,
-            },
-            backend: self.backend.parse::<BackendChoice>()?,
-            gps: self.gps.as_deref().map(str::parse::<GpsMode>).transpose()?,
-            init: self.init.parse::<InitMode>()?,
+                .unwrap_or_else(|| vec![o.config.particle.particles]),
+            resampling: o.resampling,
+            backend: o.backend,
+            gps: o.gps,
+            init: o.init,
             base_seed: self.seed,
-            config,
-            output_rate_hz: self.rate,
+            config: o.config,
+            output_rate_hz: o.output_rate_hz,
             series_rate_hz: self.series_rate,
             shard: self.shard.as_deref().map(str::parse::<Shard>).transpose()?,
             threads: self.threads,
@@ -310,14 +336,14 @@ mod tests {
     #[test]
     fn run_args_errors_name_the_option() {
         let mut a = RunArgs::new("ekf");
-        a.init = "gps".into();
+        a.options.init = "gps".into();
         let e = a.to_spec().expect_err("init gps is refused").to_string();
         assert!(
             e.contains("`init`") && e.contains("sensors or truth"),
             "{e}"
         );
         a = RunArgs::new("ekf");
-        a.resampling = Some("lottery".into());
+        a.options.resampling = Some("lottery".into());
         assert!(a.to_spec().is_err());
     }
 }

@@ -130,7 +130,7 @@ impl HostInitial {
     /// The initial state, the covariance from `spec`'s `[initial]` sigmas
     /// where none is given. Non-finite numbers and a zero quaternion are
     /// errors naming the field.
-    fn to_initial_state(&self, spec: &RunSpec) -> Result<InitialState> {
+    fn into_initial_state(self, spec: &RunSpec) -> Result<InitialState> {
         let fields: [(&str, &[f64]); 4] = [
             ("t", &[self.t]),
             ("pos", &self.pos),
@@ -200,7 +200,7 @@ pub struct HostNavigator {
 
 impl HostNavigator {
     /// The navigator `auvnav run --log DIR` with these options replays the
-    /// log through: the log's metadata, the initial state of `args.init`.
+    /// log through: the log's metadata, the initial state of `args.options.init`.
     pub fn from_log(dir: &Path, args: &RunArgs) -> Result<Self> {
         let spec = args.to_spec()?;
         let log = MissionLog::read(dir)?;
@@ -209,12 +209,12 @@ impl HostNavigator {
     }
 
     /// A navigator from the text of a `mission.toml` (its sensor sections
-    /// give the noise figures) and an initial state; `args.init` and
-    /// `args.rate` are not used.
+    /// give the noise figures) and an initial state; `args.options.init`
+    /// and `args.options.rate` are not used.
     pub fn from_mission(mission_toml: &str, init: &HostInitial, args: &RunArgs) -> Result<Self> {
         let spec = args.to_spec()?;
         let meta = parse_meta(mission_toml, Path::new("mission.toml"))?;
-        let init = init.to_initial_state(&spec)?;
+        let init = init.into_initial_state(&spec)?;
         Self::start(spec, meta, init)
     }
 

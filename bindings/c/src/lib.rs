@@ -79,16 +79,17 @@ unsafe fn run_args(filter: &str, o: *const AuvnavOptions) -> Result<RunArgs, Fai
             )
         })?);
     }
-    a.resampling = opt_str(o.resampling, "resampling")?.map(str::to_string);
+    let f = &mut a.options;
+    f.resampling = opt_str(o.resampling, "resampling")?.map(str::to_string);
     if let Some(b) = opt_str(o.backend, "backend")? {
-        a.backend = b.to_string();
+        f.backend = b.to_string();
     }
-    a.gps = opt_str(o.gps, "gps")?.map(str::to_string);
+    f.gps = opt_str(o.gps, "gps")?.map(str::to_string);
     if let Some(i) = opt_str(o.init, "init")? {
-        a.init = i.to_string();
+        f.init = i.to_string();
     }
+    f.config = opt_str(o.config, "config")?.map(Into::into);
     a.seed = o.seed;
-    a.config = opt_str(o.config, "config")?.map(Into::into);
     Ok(a)
 }
 

@@ -123,7 +123,7 @@ fn run<'py>(
         seed,
         config,
     );
-    args.rate = rate;
+    args.options.rate = rate;
     let result = py
         .detach(|| {
             let spec = args.to_spec()?;

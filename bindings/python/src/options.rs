@@ -22,14 +22,15 @@ pub fn run_args(
 ) -> RunArgs {
     let mut a = RunArgs::new(filter);
     a.particles = particles;
-    a.resampling = resampling;
-    a.backend = backend.to_string();
-    a.gps = gps;
-    if let Some(i) = init {
-        a.init = i.to_string();
-    }
     a.seed = seed;
-    a.config = config;
+    let f = &mut a.options;
+    f.resampling = resampling;
+    f.backend = backend.to_string();
+    f.gps = gps;
+    if let Some(i) = init {
+        f.init = i.to_string();
+    }
+    f.config = config;
     a
 }
 
