@@ -5,8 +5,10 @@
  * text of a mission.toml and an initial state), pushes timestamped sensor
  * samples as they arrive (one function per stream), reads the estimate into
  * its own struct, and can snapshot the handle into a buffer and restore it.
- * Every function returns an AuvnavStatus; on a non-zero status
- * auvnav_last_error() says what happened. No Rust panic crosses this ABI.
+ * Every function that can fail returns an AuvnavStatus; on a non-zero
+ * status auvnav_last_error() says what happened. No Rust panic crosses this
+ * ABI (the library is built with panic = "unwind", the default: each call
+ * catches one and returns AUVNAV_STATUS_ERR_PANIC).
  * Frames and units: mission-log-format.md (NED metres, body m/s, quaternion
  * body -> NED scalar first, seconds since mission start). */
 

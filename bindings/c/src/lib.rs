@@ -509,3 +509,70 @@ pub extern "C" fn auvnav_status_name(status: i32) -> *const c_char {
     };
     name.as_ptr()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::ffi::CStr;
+
+    fn last_error() -> String {
+        // SAFETY: auvnav_last_error returns a NUL-terminated string owned by
+        // this thread, valid until the next failing call.
+        unsafe { CStr::from_ptr(auvnav_last_error()) }
+            .to_string_lossy()
+            .into_owned()
+    }
+
+    #[test]
+    fn a_panic_becomes_a_status_and_poisons_the_handle() {
+        let opts = auvnav::sim::SimOptions {
+            case: auvnav::sim::Case::Ideal,
+            seed: 1,
+            noise: true,
+            progress: false,
+        };
+        let log = auvnav::sim::simulate(&auvnav::sim::Scenario::quick(), &opts).unwrap();
+        let toml = auvnav::log::meta_to_toml(&log.meta).unwrap();
+        let init = HostInitial {
+            t: 0.0,
+            pos: [0.0; 3],
+            q: [1.0, 0.0, 0.0, 0.0],
+            vel: [1.0, 0.0, 0.0],
+            cov: None,
+        };
+        let host = HostNavigator::from_mission(&toml, &init, &RunArgs::new("ekf")).unwrap();
+        let mut nav = AuvnavNavigator {
+            host,
+            poisoned: false,
+        };
+        let p: *mut AuvnavNavigator = &mut nav;
+        // SAFETY: `p` points to a live handle for the whole test.
+        let status = unsafe { with_nav(p, |_| panic!("a bug inside the library")) };
+        assert_eq!(status, AuvnavStatus::ErrPanic);
+        assert!(
+            last_error().contains("a bug inside the library"),
+            "{}",
+            last_error()
+        );
+        let mut t = f64::NAN;
+        // SAFETY: as above; `t` is writable.
+        assert_eq!(unsafe { auvnav_time(p, &mut t) }, AuvnavStatus::ErrPoisoned);
+        assert!(t.is_nan());
+        assert!(last_error().contains("poisoned"));
+        // A panic outside any handle is caught too.
+        let s = guarded(|| panic!("no handle"), || {});
+        assert_eq!(s, AuvnavStatus::ErrPanic);
+    }
+
+    #[test]
+    fn options_default_are_the_cli_defaults() {
+        // SAFETY: the options hold NULL strings only.
+        let a = unsafe { run_args("mapr", &auvnav_options_default()) }
+            .ok()
+            .unwrap();
+        assert_eq!(a, RunArgs::new("mapr"));
+        // SAFETY: NULL options mean the defaults.
+        let b = unsafe { run_args("mapr", std::ptr::null()) }.ok().unwrap();
+        assert_eq!(b, a);
+    }
+}

@@ -5,6 +5,7 @@ through an ``auvnav.Navigator`` and read the estimate at 10 Hz, the way
     python bindings/python/examples/stream.py LOG_DIR [FILTER] [PARTICLES]
 """
 
+import math
 import sys
 import time
 
@@ -38,7 +39,7 @@ def replay(nav, log, rate_hz=10.0):
         nav.push(stream, row)
         if stream == "imu" and nav.time >= next_out - 1e-9:
             estimates.append(nav.estimate())
-            next_out += period * max(float(int((nav.time - next_out) / period + 1.0)), 1.0)
+            next_out += period * max(math.floor((nav.time - next_out) / period + 1.0), 1)
     nav.flush()
     return estimates
 
