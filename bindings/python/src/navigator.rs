@@ -120,10 +120,11 @@ impl PyNavigator {
     /// older than ``time``, applied now), "late_dropped" or "nonfinite" (a
     /// NaN or infinity: not used). Raises ValueError for an unknown stream or
     /// a row of the wrong length.
-    fn push(&self, stream: &str, row: &Bound<'_, PyAny>) -> PyResult<&'static str> {
+    fn push(&self, py: Python<'_>, stream: &str, row: &Bound<'_, PyAny>) -> PyResult<&'static str> {
         let values = row_values(row, stream)?;
         let sample = sample_from_values(stream, &values).map_err(to_py_err)?;
-        let outcome = self.host()?.push(sample).map_err(to_py_err)?;
+        // A particle filter's update can take long: other threads run meanwhile.
+        let outcome = py.detach(|| self.host()?.push(sample).map_err(to_py_err))?;
         Ok(outcome.name())
     }
 

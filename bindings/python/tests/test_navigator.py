@@ -113,24 +113,26 @@ def test_estimate_dict(quick_log):
 
 
 def test_long_calls_release_the_gil(quick_log):
-    # If auvnav.run held the GIL, this thread could not run Python code until
-    # it returned: the main thread's short loop would end after the run did.
+    # While auvnav.run works in another thread, this thread keeps running
+    # Python code: it stamps the time at each turn of its loop. Were the GIL
+    # held inside the library, no stamp could fall inside the run.
+    span = {}
     done = threading.Event()
-    started = threading.Event()
 
     def work():
-        started.set()
+        span["start"] = time.perf_counter()
         auvnav.run(quick_log, "mapr", particles=300, backend="cpu")
+        span["end"] = time.perf_counter()
         done.set()
 
+    stamps = []
     worker = threading.Thread(target=work)
     worker.start()
-    started.wait()
-    time.sleep(0.05)  # let the worker enter the library
-    ticks = 0
-    for _ in range(20):
+    while not done.is_set():
         time.sleep(0.001)
-        ticks += 1
-    finished_first = done.is_set()
+        stamps.append(time.perf_counter())
     worker.join()
-    assert ticks == 20 and not finished_first
+    start, end = span["start"], span["end"]
+    margin = 0.1 * (end - start)
+    inside = [s for s in stamps if start + margin < s < end - margin]
+    assert len(inside) >= 10, f"{len(inside)} of {len(stamps)} turns inside the run"
