@@ -119,6 +119,73 @@ typedef struct AuvnavInitialState {
   bool has_cov;
 } AuvnavInitialState;
 
+// The estimate at the filter's time: the columns of `estimate.csv` and the
+// covariances.
+typedef struct AuvnavEstimate {
+  // Time (s).
+  double t;
+  // NED position x (m).
+  double x;
+  // NED position y (m).
+  double y;
+  // NED position z (m).
+  double z;
+  // Attitude quaternion body -> NED, scalar.
+  double qw;
+  // Attitude quaternion, x.
+  double qx;
+  // Attitude quaternion, y.
+  double qy;
+  // Attitude quaternion, z.
+  double qz;
+  // Body velocity, surge (m/s).
+  double u;
+  // Body velocity, sway (m/s).
+  double v;
+  // Body velocity, heave (m/s).
+  double w;
+  // 1-sigma of x (m).
+  double sx;
+  // 1-sigma of y (m).
+  double sy;
+  // 1-sigma of z (m).
+  double sz;
+  // 1-sigma of u (m/s).
+  double su;
+  // 1-sigma of v (m/s).
+  double sv;
+  // 1-sigma of w (m/s).
+  double sw;
+  // Effective sample size, eq. (70) (particle filters, when `has_ess`).
+  double ess;
+  // Whether `ess` is given (particle filters).
+  bool has_ess;
+  // Position covariance, NED (m^2), row-major 3x3.
+  double cov_pos[9];
+  // Body-velocity covariance (m^2/s^2), row-major 3x3.
+  double cov_vel[9];
+  // Covariance of `[dv_body, dp_ned, dtheta]`, row-major 9x9 (when `has_cov_nav`).
+  double cov_nav[81];
+  // Whether `cov_nav` is given.
+  bool has_cov_nav;
+} AuvnavEstimate;
+
+// The navigator's counters.
+typedef struct AuvnavStats {
+  // Samples pushed (bad ones included).
+  uint64_t pushed;
+  // IMU samples used.
+  uint64_t imu_samples;
+  // Measurements handed to the filter (a pseudo-range epoch counts once).
+  uint64_t measurements;
+  // Late measurements applied at the current time.
+  uint64_t late_applied;
+  // Late samples dropped.
+  uint64_t late_dropped;
+  // Samples with a non-finite number, not used.
+  uint64_t nonfinite;
+} AuvnavStats;
+
 // One row of `imu.csv`: specific force (m/s^2) and body rates (rad/s), body frame.
 typedef struct AuvnavImu {
   // Time (s).
@@ -208,73 +275,6 @@ typedef struct AuvnavDepth {
   double z;
 } AuvnavDepth;
 
-// The estimate at the filter's time: the columns of `estimate.csv` and the
-// covariances.
-typedef struct AuvnavEstimate {
-  // Time (s).
-  double t;
-  // NED position x (m).
-  double x;
-  // NED position y (m).
-  double y;
-  // NED position z (m).
-  double z;
-  // Attitude quaternion body -> NED, scalar.
-  double qw;
-  // Attitude quaternion, x.
-  double qx;
-  // Attitude quaternion, y.
-  double qy;
-  // Attitude quaternion, z.
-  double qz;
-  // Body velocity, surge (m/s).
-  double u;
-  // Body velocity, sway (m/s).
-  double v;
-  // Body velocity, heave (m/s).
-  double w;
-  // 1-sigma of x (m).
-  double sx;
-  // 1-sigma of y (m).
-  double sy;
-  // 1-sigma of z (m).
-  double sz;
-  // 1-sigma of u (m/s).
-  double su;
-  // 1-sigma of v (m/s).
-  double sv;
-  // 1-sigma of w (m/s).
-  double sw;
-  // Effective sample size, eq. (70) (particle filters, when `has_ess`).
-  double ess;
-  // Whether `ess` is given (particle filters).
-  bool has_ess;
-  // Position covariance, NED (m^2), row-major 3x3.
-  double cov_pos[9];
-  // Body-velocity covariance (m^2/s^2), row-major 3x3.
-  double cov_vel[9];
-  // Covariance of `[dv_body, dp_ned, dtheta]`, row-major 9x9 (when `has_cov_nav`).
-  double cov_nav[81];
-  // Whether `cov_nav` is given.
-  bool has_cov_nav;
-} AuvnavEstimate;
-
-// The navigator's counters.
-typedef struct AuvnavStats {
-  // Samples pushed (bad ones included).
-  uint64_t pushed;
-  // IMU samples used.
-  uint64_t imu_samples;
-  // Measurements handed to the filter (a pseudo-range epoch counts once).
-  uint64_t measurements;
-  // Late measurements applied at the current time.
-  uint64_t late_applied;
-  // Late samples dropped.
-  uint64_t late_dropped;
-  // Samples with a non-finite number, not used.
-  uint64_t nonfinite;
-} AuvnavStats;
-
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
@@ -317,6 +317,41 @@ AuvnavStatus auvnav_navigator_new(const char *filter,
 // `nav` is NULL or a handle not yet freed.
 void auvnav_navigator_free(struct AuvnavNavigator *nav);
 
+// Process everything buffered (end of stream): measurements after the last
+// IMU sample are applied, predicting with that sample held.
+//
+// # Safety
+// `nav` is a live handle.
+AuvnavStatus auvnav_flush(struct AuvnavNavigator *nav);
+
+// The filter's time (s) into `*t`.
+//
+// # Safety
+// `nav` is a live handle, `t` is writable.
+AuvnavStatus auvnav_time(struct AuvnavNavigator *nav, double *t);
+
+// The estimate at the filter's time into `*out`. (A particle filter moves
+// its f32 position reference to the mean here, as `auvnav run` does at each
+// output instant, so read it at the instants you want it.)
+//
+// # Safety
+// `nav` is a live handle, `out` is writable.
+AuvnavStatus auvnav_estimate(struct AuvnavNavigator *nav, struct AuvnavEstimate *out);
+
+// The navigator's counters into `*out`.
+//
+// # Safety
+// `nav` is a live handle, `out` is writable.
+AuvnavStatus auvnav_stats(struct AuvnavNavigator *nav, struct AuvnavStats *out);
+
+// The message of this thread's last non-zero status (an empty string
+// before any); valid until the next call that fails on this thread.
+const char *auvnav_last_error(void);
+
+// The name of a status code (`"AUVNAV_STATUS_OK"`, ...), a static string;
+// `"AUVNAV_STATUS_UNKNOWN"` for a value that is not a status.
+const char *auvnav_status_name(int32_t status);
+
 // Push one IMU sample (`imu.csv`'s row). Samples may come in any
 // interleaving of streams; the IMU is the navigator's clock.
 //
@@ -355,33 +390,6 @@ AuvnavStatus auvnav_push_gps_fix(struct AuvnavNavigator *nav, const struct Auvna
 // `nav` is a live handle, `row` is valid.
 AuvnavStatus auvnav_push_depth(struct AuvnavNavigator *nav, const struct AuvnavDepth *row);
 
-// Process everything buffered (end of stream): measurements after the last
-// IMU sample are applied, predicting with that sample held.
-//
-// # Safety
-// `nav` is a live handle.
-AuvnavStatus auvnav_flush(struct AuvnavNavigator *nav);
-
-// The filter's time (s) into `*t`.
-//
-// # Safety
-// `nav` is a live handle, `t` is writable.
-AuvnavStatus auvnav_time(struct AuvnavNavigator *nav, double *t);
-
-// The estimate at the filter's time into `*out`. (A particle filter moves
-// its f32 position reference to the mean here, as `auvnav run` does at each
-// output instant, so read it at the instants you want it.)
-//
-// # Safety
-// `nav` is a live handle, `out` is writable.
-AuvnavStatus auvnav_estimate(struct AuvnavNavigator *nav, struct AuvnavEstimate *out);
-
-// The navigator's counters into `*out`.
-//
-// # Safety
-// `nav` is a live handle, `out` is writable.
-AuvnavStatus auvnav_stats(struct AuvnavNavigator *nav, struct AuvnavStats *out);
-
 // The handle's whole state as NUL-terminated JSON text into `buf`
 // (`capacity` bytes): the filter, its options and initial state, and the
 // navigator's buffer, every number bit-exact. `*len` (when `len` is not
@@ -402,14 +410,6 @@ AuvnavStatus auvnav_snapshot(struct AuvnavNavigator *nav, char *buf, size_t capa
 // # Safety
 // `snapshot` is a NUL-terminated string, `out` is writable.
 AuvnavStatus auvnav_restore(const char *snapshot, struct AuvnavNavigator **out);
-
-// The message of this thread's last non-zero status (an empty string
-// before any); valid until the next call that fails on this thread.
-const char *auvnav_last_error(void);
-
-// The name of a status code (`"AUVNAV_STATUS_OK"`, ...), a static string;
-// `"AUVNAV_STATUS_UNKNOWN"` for a value that is not a status.
-const char *auvnav_status_name(int32_t status);
 
 #ifdef __cplusplus
 }  // extern "C"

@@ -3,18 +3,22 @@
 //! folder or from `mission.toml` text and an initial state, one push
 //! function per sensor stream, the estimate into the caller's struct, a
 //! snapshot into the caller's buffer and a restore from it. Every function
-//! returns an [`AuvnavStatus`] and no panic crosses the boundary.
+//! returns an [`AuvnavStatus`] and no panic crosses the boundary. This file
+//! holds the handle, its creation, the estimate and counters; `push.rs` the
+//! push functions, `snapshot.rs` the snapshot and restore.
 
 pub mod guard;
+pub mod push;
+pub mod snapshot;
 pub mod types;
 
 use std::os::raw::c_char;
 use std::path::Path;
 
 use auvnav::study::cli::{RunArgs, DEFAULT_SEED};
-use auvnav::study::host::{sample_from_values, HostInitial, HostNavigator, PushOutcome};
+use auvnav::study::host::{HostInitial, HostNavigator};
 
-use guard::{guarded, last_error_ptr, opt_str, req_str, set_last_error, Failure};
+use guard::{guarded, last_error_ptr, opt_str, req_str, Failure};
 pub use types::{
     AuvnavCompass, AuvnavDepth, AuvnavDvl, AuvnavEstimate, AuvnavGps, AuvnavGpsFix, AuvnavImu,
     AuvnavInitialState, AuvnavOptions, AuvnavStats, AuvnavStatus,
@@ -30,7 +34,7 @@ pub struct AuvnavNavigator {
 
 /// Run `body` on the handle `nav` (NULL and poisoned handles refused; a
 /// panic poisons it).
-unsafe fn with_nav(
+pub(crate) unsafe fn with_nav(
     nav: *mut AuvnavNavigator,
     body: impl FnOnce(&mut HostNavigator) -> Result<AuvnavStatus, Failure>,
 ) -> AuvnavStatus {
@@ -54,7 +58,7 @@ unsafe fn with_nav(
 }
 
 /// Store a new handle around `host` in `*out`.
-unsafe fn hand_out(
+pub(crate) unsafe fn hand_out(
     out: *mut *mut AuvnavNavigator,
     host: HostNavigator,
 ) -> Result<AuvnavStatus, Failure> {
@@ -188,122 +192,6 @@ pub unsafe extern "C" fn auvnav_navigator_free(nav: *mut AuvnavNavigator) {
     }
 }
 
-/// Push `values` (one CSV row of `stream`) read from the C row at `row`.
-unsafe fn push_row<R>(
-    nav: *mut AuvnavNavigator,
-    row: *const R,
-    stream: &str,
-    values: impl FnOnce(&R) -> Vec<f64>,
-) -> AuvnavStatus {
-    with_nav(nav, |host| {
-        let r = row.as_ref().ok_or_else(|| Failure::null("row"))?;
-        let sample = sample_from_values(stream, &values(r))?;
-        let now = host.navigator().time();
-        let (status, what) = match host.push(sample)? {
-            PushOutcome::Accepted => return Ok(AuvnavStatus::Ok),
-            PushOutcome::LateApplied => (
-                AuvnavStatus::LateApplied,
-                "older than the filter's time: applied at the current time",
-            ),
-            PushOutcome::LateDropped => (
-                AuvnavStatus::LateDropped,
-                "older than the filter's time: dropped",
-            ),
-            PushOutcome::NonFinite => (
-                AuvnavStatus::NonFinite,
-                "holds a NaN or an infinity: not used",
-            ),
-        };
-        set_last_error(&format!(
-            "{stream} sample at t = {} s (filter time {now} s) {what}",
-            sample.t()
-        ));
-        Ok(status)
-    })
-}
-
-/// Push one IMU sample (`imu.csv`'s row). Samples may come in any
-/// interleaving of streams; the IMU is the navigator's clock.
-///
-/// # Safety
-/// `nav` is a live handle, `row` is valid.
-#[no_mangle]
-pub unsafe extern "C" fn auvnav_push_imu(
-    nav: *mut AuvnavNavigator,
-    row: *const AuvnavImu,
-) -> AuvnavStatus {
-    push_row(nav, row, "imu", |r| {
-        vec![r.t, r.ax, r.ay, r.az, r.gx, r.gy, r.gz]
-    })
-}
-
-/// Push one compass sample (`compass.csv`'s row).
-///
-/// # Safety
-/// `nav` is a live handle, `row` is valid.
-#[no_mangle]
-pub unsafe extern "C" fn auvnav_push_compass(
-    nav: *mut AuvnavNavigator,
-    row: *const AuvnavCompass,
-) -> AuvnavStatus {
-    push_row(nav, row, "compass", |r| {
-        vec![r.t, r.roll, r.pitch, r.bx, r.by, r.bz]
-    })
-}
-
-/// Push one DVL sample (`dvl.csv`'s row).
-///
-/// # Safety
-/// `nav` is a live handle, `row` is valid.
-#[no_mangle]
-pub unsafe extern "C" fn auvnav_push_dvl(
-    nav: *mut AuvnavNavigator,
-    row: *const AuvnavDvl,
-) -> AuvnavStatus {
-    push_row(nav, row, "dvl", |r| vec![r.t, r.b1, r.b2, r.b3, r.b4])
-}
-
-/// Push one satellite's pseudo-range (`gps.csv`'s row); rows with equal `t`
-/// form one epoch.
-///
-/// # Safety
-/// `nav` is a live handle, `row` is valid.
-#[no_mangle]
-pub unsafe extern "C" fn auvnav_push_gps(
-    nav: *mut AuvnavNavigator,
-    row: *const AuvnavGps,
-) -> AuvnavStatus {
-    push_row(nav, row, "gps", |r| {
-        vec![r.t, f64::from(r.sat), r.sx, r.sy, r.sz, r.pr]
-    })
-}
-
-/// Push one GPS position fix (`gps_fix.csv`'s row).
-///
-/// # Safety
-/// `nav` is a live handle, `row` is valid.
-#[no_mangle]
-pub unsafe extern "C" fn auvnav_push_gps_fix(
-    nav: *mut AuvnavNavigator,
-    row: *const AuvnavGpsFix,
-) -> AuvnavStatus {
-    push_row(nav, row, "gps_fix", |r| {
-        vec![r.t, r.x, r.y, r.z, r.sigma_h, r.sigma_v]
-    })
-}
-
-/// Push one depth sample (`depth.csv`'s row).
-///
-/// # Safety
-/// `nav` is a live handle, `row` is valid.
-#[no_mangle]
-pub unsafe extern "C" fn auvnav_push_depth(
-    nav: *mut AuvnavNavigator,
-    row: *const AuvnavDepth,
-) -> AuvnavStatus {
-    push_row(nav, row, "depth", |r| vec![r.t, r.z])
-}
-
 /// Process everything buffered (end of stream): measurements after the last
 /// IMU sample are applied, predicting with that sample held.
 ///
@@ -405,67 +293,6 @@ pub unsafe extern "C" fn auvnav_stats(
         };
         Ok(AuvnavStatus::Ok)
     })
-}
-
-/// The handle's whole state as NUL-terminated JSON text into `buf`
-/// (`capacity` bytes): the filter, its options and initial state, and the
-/// navigator's buffer, every number bit-exact. `*len` (when `len` is not
-/// NULL) receives the text's length without the NUL; when
-/// `capacity <= length` nothing is written and the status is
-/// `AUVNAV_STATUS_ERR_BUFFER_TOO_SMALL` (call with `buf = NULL`,
-/// `capacity = 0` to learn the size).
-///
-/// # Safety
-/// `nav` is a live handle, `buf` has `capacity` writable bytes (or is NULL
-/// with `capacity` 0), `len` is NULL or writable.
-#[no_mangle]
-pub unsafe extern "C" fn auvnav_snapshot(
-    nav: *mut AuvnavNavigator,
-    buf: *mut c_char,
-    capacity: usize,
-    len: *mut usize,
-) -> AuvnavStatus {
-    with_nav(nav, |host| {
-        let text = host.snapshot()?;
-        if let Some(l) = len.as_mut() {
-            *l = text.len();
-        }
-        if buf.is_null() || capacity <= text.len() {
-            return Err(Failure::new(
-                AuvnavStatus::ErrBufferTooSmall,
-                format!(
-                    "the snapshot needs {} bytes (its text and a NUL); the buffer has {capacity}",
-                    text.len() + 1
-                ),
-            ));
-        }
-        std::ptr::copy_nonoverlapping(text.as_ptr(), buf.cast::<u8>(), text.len());
-        *buf.add(text.len()) = 0;
-        Ok(AuvnavStatus::Ok)
-    })
-}
-
-/// A new handle from a snapshot's text (`auvnav_snapshot`): the filter
-/// rebuilt with its options, its state restored; it continues with the
-/// estimates the snapshotted handle would give.
-///
-/// # Safety
-/// `snapshot` is a NUL-terminated string, `out` is writable.
-#[no_mangle]
-pub unsafe extern "C" fn auvnav_restore(
-    snapshot: *const c_char,
-    out: *mut *mut AuvnavNavigator,
-) -> AuvnavStatus {
-    guarded(
-        || {
-            if out.is_null() {
-                return Err(Failure::null("out"));
-            }
-            let text = req_str(snapshot, "snapshot")?;
-            hand_out(out, HostNavigator::restore(text)?)
-        },
-        || {},
-    )
 }
 
 /// The message of this thread's last non-zero status (an empty string
