@@ -57,16 +57,26 @@ pub(crate) unsafe fn with_nav(
     )
 }
 
-/// Store a new handle around `host` in `*out`.
-pub(crate) unsafe fn hand_out(
+/// Build a handle with `build` and store it in `*out` (left untouched on
+/// failure); failures and panics become status codes.
+pub(crate) unsafe fn create(
     out: *mut *mut AuvnavNavigator,
-    host: HostNavigator,
-) -> Result<AuvnavStatus, Failure> {
-    *out = Box::into_raw(Box::new(AuvnavNavigator {
-        host,
-        poisoned: false,
-    }));
-    Ok(AuvnavStatus::Ok)
+    build: impl FnOnce() -> Result<HostNavigator, Failure>,
+) -> AuvnavStatus {
+    guarded(
+        || {
+            if out.is_null() {
+                return Err(Failure::null("out"));
+            }
+            let host = build()?;
+            *out = Box::into_raw(Box::new(AuvnavNavigator {
+                host,
+                poisoned: false,
+            }));
+            Ok(AuvnavStatus::Ok)
+        },
+        || {},
+    )
 }
 
 /// `auvnav run`'s options for `filter` from `o` (NULL: the defaults).
@@ -129,17 +139,11 @@ pub unsafe extern "C" fn auvnav_navigator_from_log(
     options: *const AuvnavOptions,
     out: *mut *mut AuvnavNavigator,
 ) -> AuvnavStatus {
-    guarded(
-        || {
-            if out.is_null() {
-                return Err(Failure::null("out"));
-            }
-            let dir = req_str(log_dir, "log_dir")?;
-            let args = run_args(req_str(filter, "filter")?, options)?;
-            hand_out(out, HostNavigator::from_log(Path::new(dir), &args)?)
-        },
-        || {},
-    )
+    create(out, || {
+        let dir = req_str(log_dir, "log_dir")?;
+        let args = run_args(req_str(filter, "filter")?, options)?;
+        Ok(HostNavigator::from_log(Path::new(dir), &args)?)
+    })
 }
 
 /// Create a navigator from the text of a mission.toml (sensor noise
@@ -157,25 +161,19 @@ pub unsafe extern "C" fn auvnav_navigator_new(
     options: *const AuvnavOptions,
     out: *mut *mut AuvnavNavigator,
 ) -> AuvnavStatus {
-    guarded(
-        || {
-            if out.is_null() {
-                return Err(Failure::null("out"));
-            }
-            let s = initial.as_ref().ok_or_else(|| Failure::null("initial"))?;
-            let init = HostInitial {
-                t: s.t,
-                pos: [s.x, s.y, s.z],
-                q: [s.qw, s.qx, s.qy, s.qz],
-                vel: [s.u, s.v, s.w],
-                cov: s.has_cov.then_some(s.cov),
-            };
-            let args = run_args(req_str(filter, "filter")?, options)?;
-            let toml = req_str(mission_toml, "mission_toml")?;
-            hand_out(out, HostNavigator::from_mission(toml, &init, &args)?)
-        },
-        || {},
-    )
+    create(out, || {
+        let s = initial.as_ref().ok_or_else(|| Failure::null("initial"))?;
+        let init = HostInitial {
+            t: s.t,
+            pos: [s.x, s.y, s.z],
+            q: [s.qw, s.qx, s.qy, s.qz],
+            vel: [s.u, s.v, s.w],
+            cov: s.has_cov.then_some(s.cov),
+        };
+        let args = run_args(req_str(filter, "filter")?, options)?;
+        let toml = req_str(mission_toml, "mission_toml")?;
+        Ok(HostNavigator::from_mission(toml, &init, &args)?)
+    })
 }
 
 /// Free a handle (NULL is allowed).

@@ -5,9 +5,9 @@ use std::os::raw::c_char;
 
 use auvnav::study::host::HostNavigator;
 
-use crate::guard::{guarded, req_str, Failure};
+use crate::guard::{req_str, Failure};
 use crate::types::AuvnavStatus;
-use crate::{hand_out, with_nav, AuvnavNavigator};
+use crate::{create, with_nav, AuvnavNavigator};
 
 /// The handle's whole state as NUL-terminated JSON text into `buf`
 /// (`capacity` bytes): the filter, its options and initial state, and the
@@ -58,14 +58,8 @@ pub unsafe extern "C" fn auvnav_restore(
     snapshot: *const c_char,
     out: *mut *mut AuvnavNavigator,
 ) -> AuvnavStatus {
-    guarded(
-        || {
-            if out.is_null() {
-                return Err(Failure::null("out"));
-            }
-            let text = req_str(snapshot, "snapshot")?;
-            hand_out(out, HostNavigator::restore(text)?)
-        },
-        || {},
-    )
+    create(out, || {
+        let text = req_str(snapshot, "snapshot")?;
+        Ok(HostNavigator::restore(text)?)
+    })
 }
