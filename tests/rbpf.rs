@@ -459,42 +459,57 @@ fn one_particles_pseudorange_update_is_the_single_difference_update() {
 }
 
 /// The quick mission at N = 300 through `run_log` (what `auvnav run` does):
-/// the RBPF within 1.8x of the EKF's submerged position RMSE in case 1 and
-/// of the error-state EKF's in case 2, its time-averaged NEES per degree of
-/// freedom below 3, no collapse. The bound is one run's spread, not the
-/// mean: over 8 logs at N = 300 the RMS over runs was 0.155 m against the
-/// EKF's 0.156 m (case 1) and 0.164 m against the ESKF's 0.155 m (case 2),
-/// median ANEES 10.7 over 9 dof; on this log the filter seed alone moves
-/// case 2 between 0.135 and 0.196 m against the ESKF's 0.110 m.
+/// the RBPF's RMS over four filter seeds of the submerged position RMSE
+/// within SPEC's 2x of the EKF's in case 1 and of the error-state EKF's in case
+/// 2, its time-averaged NEES per degree of freedom below 3 on every seed,
+/// no collapse. The bound is a few runs' spread, not the mean: over 8 logs
+/// at N = 300 (`auvnav montecarlo --scenario quick --runs 8 --init truth`)
+/// the RMS over runs was 0.176 m against the EKF's 0.156 m (case 1) and
+/// 0.180 m against the ESKF's 0.155 m (case 2), ANEES 11.2 and 10.5 over 9
+/// dof; on this one log the filter seed alone moves case 1 between 0.13 and
+/// 0.22 m against the EKF's 0.112 m (RMS 0.186 m, 1.66x: a log on which
+/// the EKF does unusually well), so one seed is not a fair test.
 #[test]
 fn rbpf_on_the_quick_mission_matches_the_kalman_filters() {
     use auvnav::study::run::{run_log, BackendChoice, RunSpec};
+    const SEEDS: [u64; 4] = [11, 12, 13, 14];
     for (case, reference) in [(1, "ekf"), (2, "eskf")] {
         let log = mission(false, case);
-        let spec = |filter: &str| RunSpec {
-            filter: filter.into(),
-            particles: 300,
-            backend: BackendChoice::Cpu,
-            seed: 11,
-            ..Default::default()
-        };
-        let metrics = |filter: &str| {
-            let r = run_log(&log, &spec(filter), |_, _| {}).unwrap();
+        let metrics = |filter: &str, seed: u64| {
+            let spec = RunSpec {
+                filter: filter.into(),
+                particles: 300,
+                backend: BackendChoice::Cpu,
+                seed,
+                ..Default::default()
+            };
+            let r = run_log(&log, &spec, |_, _| {}).unwrap();
             let m = r.summary.metrics.clone().expect("truth in the log");
             (m, r.summary.counts.get("degeneracy_events").copied())
         };
-        let (mk, _) = metrics(reference);
-        let (mr, collapses) = metrics("rbpf");
-        let (er, ek) = (
-            mr.rmse_pos_submerged_m.unwrap(),
-            mk.rmse_pos_submerged_m.unwrap(),
-        );
+        let (mk, _) = metrics(reference, SEEDS[0]);
+        let ek = mk.rmse_pos_submerged_m.unwrap();
+        let mut sq = 0.0;
+        for seed in SEEDS {
+            let (mr, collapses) = metrics("rbpf", seed);
+            let e = mr.rmse_pos_submerged_m.unwrap();
+            println!("case {case} seed {seed}: rbpf {e:.3} m, {reference} {ek:.3} m");
+            sq += e * e;
+            let nees = mr.nees_mean.unwrap() / f64::from(mr.nees_dof.unwrap());
+            assert!(
+                nees < 3.0,
+                "case {case} seed {seed}: rbpf NEES per dof {nees:.2}"
+            );
+            assert_eq!(
+                collapses,
+                Some(0),
+                "case {case} seed {seed}: weights collapsed"
+            );
+        }
+        let er = (sq / SEEDS.len() as f64).sqrt();
         assert!(
-            er < 1.8 * ek,
-            "case {case}: rbpf {er:.3} m against {reference} {ek:.3} m"
+            er < 2.0 * ek,
+            "case {case}: rbpf {er:.3} m (RMS over seeds {SEEDS:?}) against {reference} {ek:.3} m"
         );
-        let nees = mr.nees_mean.unwrap() / f64::from(mr.nees_dof.unwrap());
-        assert!(nees < 3.0, "case {case}: rbpf NEES per dof {nees:.2}");
-        assert_eq!(collapses, Some(0), "case {case}: weights collapsed");
     }
 }

@@ -227,3 +227,60 @@ fn particle_counts_get_an_accuracy_against_n_figure() {
     assert!(pos("| mapr N=100 |") < pos("| mapr N=1000 |"));
     assert!(pos("| mapr N=1000 |") < pos("| mapr N=10000 |"));
 }
+
+/// `compact` folds the run records into per-cell aggregates and removes
+/// them; a report from the compacted folder has the same tables (per-run
+/// scalars: identical numbers) and per-time figures within the aggregates'
+/// 7-digit rounding; a resumed study skips the folded runs; a shard
+/// compacted and a shard as records merge into the whole study's report.
+#[test]
+fn a_compacted_study_reports_the_same_and_resumes() {
+    use auvnav::study::cells::{compact, load_cells};
+    let tmp = tempfile::tempdir().unwrap();
+    let (whole, a, b) = (
+        tmp.path().join("whole"),
+        tmp.path().join("shard1"),
+        tmp.path().join("shard2"),
+    );
+    run_study(&opts(&whole, 3, None, 2)).unwrap();
+    run_study(&opts(&a, 3, Some("1/2"), 2)).unwrap();
+    run_study(&opts(&b, 3, Some("2/2"), 2)).unwrap();
+    let rep = |dirs: Vec<std::path::PathBuf>, out: &Path| {
+        report(&ReportOptions {
+            dirs,
+            out: Some(out.to_path_buf()),
+            figures: false,
+        })
+        .unwrap()
+    };
+    let before = rep(vec![whole.clone()], &tmp.path().join("r0"));
+    let out = compact(&whole).unwrap();
+    assert_eq!((out.folded, out.cells, out.duplicates), (6, 2, 0));
+    let left = std::fs::read_dir(whole.join("runs/case1/ekf"))
+        .unwrap()
+        .count();
+    assert_eq!(left, 0, "records left after compaction");
+    assert_eq!(load_cells(&whole).unwrap().len(), 2);
+    let after = rep(vec![whole.clone()], &tmp.path().join("r1"));
+    assert_eq!(after.records, 6);
+    for (x, y) in before.cells.iter().zip(&after.cells) {
+        assert_eq!(x.cell, y.cell);
+        assert_eq!(x.rmse_pos_submerged_m, y.rmse_pos_submerged_m);
+        assert_eq!(x.final_pos_err_m, y.final_pos_err_m);
+        assert_eq!(x.nees.map(|n| n.anees), y.nees.map(|n| n.anees));
+        assert_eq!(x.time.t, y.time.t);
+        for (p, q) in x.time.rms_pos.iter().zip(&y.time.rms_pos) {
+            assert!((p - q).abs() <= 1e-6 * p.abs(), "{p} vs {q}");
+        }
+    }
+    // resuming computes nothing
+    let resumed = run_study(&opts(&whole, 3, None, 2)).unwrap();
+    assert_eq!((resumed.computed, resumed.skipped), (0, 6));
+    // one shard compacted, the other as records: the whole study
+    compact(&a).unwrap();
+    let merged = rep(vec![a, b], &tmp.path().join("r2"));
+    assert_eq!(merged.records, 6);
+    for (x, y) in before.cells.iter().zip(&merged.cells) {
+        assert_eq!(x.rmse_pos_submerged_m, y.rmse_pos_submerged_m);
+    }
+}

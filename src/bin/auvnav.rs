@@ -67,6 +67,10 @@ enum Command {
     Montecarlo(auvnav::study::cli::MontecarloArgs),
     /// Merge study folders (shards), write summary.md and the figures.
     Report(auvnav::study::cli::ReportArgs),
+    /// Fold a study folder's run records into one small aggregate per cell
+    /// (cells/), so the folder can be kept and resumed; report and
+    /// montecarlo read both.
+    Compact(auvnav::study::cli::CompactArgs),
     /// Time the particle-filter stages per particle-step over a grid of N
     /// (headless); prints a table and writes the JSON of every (backend, N).
     ///
@@ -283,6 +287,7 @@ fn main() -> Result<()> {
         )?,
         Command::Montecarlo(a) => auvnav::study::cli::run_montecarlo_cli(a)?,
         Command::Report(a) => auvnav::study::cli::run_report_cli(a)?,
+        Command::Compact(a) => auvnav::study::cli::run_compact_cli(a)?,
     }
     Ok(())
 }

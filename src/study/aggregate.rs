@@ -29,6 +29,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use super::cells::{add_series, CellAggregate, SumsMap};
 use super::records::{CellKey, RunRecord};
 use crate::filter::kalman::chi2::chi2_quantile;
 
@@ -175,62 +176,31 @@ pub struct CellSummary {
     pub time: TimeStats,
 }
 
-fn time_stats(recs: &[&RunRecord]) -> TimeStats {
-    #[derive(Default)]
-    struct Acc {
-        n: usize,
-        pos: f64,
-        surge: f64,
-        cross: f64,
-        cross_sum: f64,
-        nees: f64,
-        nees_n: usize,
-        t: f64,
-        sub: Option<bool>,
-    }
-    let mut map: BTreeMap<i64, Acc> = BTreeMap::new();
-    for r in recs {
-        let s = &r.series;
-        for i in 0..s.t.len() {
-            let a = map.entry((s.t[i] * 1e3).round() as i64).or_default();
-            a.t = s.t[i];
-            a.n += 1;
-            a.pos += s.pos_err[i] * s.pos_err[i];
-            a.surge += s.surge_err[i] * s.surge_err[i];
-            a.cross += s.cross_track[i] * s.cross_track[i];
-            a.cross_sum += s.cross_track[i];
-            if let Some(v) = s.nees.get(i).copied().flatten() {
-                a.nees += v;
-                a.nees_n += 1;
-            }
-            a.sub
-                .get_or_insert(s.submerged.get(i).copied().unwrap_or(false));
-        }
-    }
+fn time_stats(map: &SumsMap) -> TimeStats {
     let mut ts = TimeStats::default();
-    for a in map.values() {
+    for (t, a) in map {
         let n = a.n as f64;
-        ts.t.push(a.t);
+        ts.t.push(*t as f64 / 1e3);
         ts.n.push(a.n);
-        ts.rms_pos.push((a.pos / n).sqrt());
-        ts.rms_surge.push((a.surge / n).sqrt());
-        ts.rms_cross.push((a.cross / n).sqrt());
-        ts.mean_cross.push(a.cross_sum / n);
+        ts.rms_pos.push((a.pos2 / n).sqrt());
+        ts.rms_surge.push((a.surge2 / n).sqrt());
+        ts.rms_cross.push((a.cross2 / n).sqrt());
+        ts.mean_cross.push(a.cross / n);
         ts.mean_nees
             .push((a.nees_n == a.n).then(|| a.nees / a.nees_n as f64));
-        ts.submerged.push(a.sub.unwrap_or(false));
+        ts.submerged.push(a.submerged.unwrap_or(false));
     }
     ts
 }
 
-fn summarize_cell(cell: &CellKey, recs: &[&RunRecord]) -> CellSummary {
+fn summarize_cell(cell: &CellKey, recs: &[&RunRecord], sums: &SumsMap) -> CellSummary {
     let col = |f: &dyn Fn(&RunRecord) -> Option<f64>| -> Vec<f64> {
         recs.iter()
             .filter_map(|r| f(r))
             .filter(|v| v.is_finite())
             .collect()
     };
-    let time = time_stats(recs);
+    let time = time_stats(sums);
     let nees_vals = col(&|r| r.metrics.nees_mean);
     let dof = recs.iter().find_map(|r| r.metrics.nees_dof).unwrap_or(9);
     let frac = {
@@ -290,15 +260,35 @@ fn summarize_cell(cell: &CellKey, recs: &[&RunRecord]) -> CellSummary {
 /// Aggregate run records (any order) into one summary per cell, in cell
 /// order (case, filter name, N). Records are sorted by (cell, run) first.
 pub fn aggregate(records: &[RunRecord]) -> Vec<CellSummary> {
-    let mut by_cell: BTreeMap<&CellKey, Vec<&RunRecord>> = BTreeMap::new();
-    for r in records {
-        by_cell.entry(&r.cell).or_default().push(r);
+    aggregate_with(records, &[])
+}
+
+/// [`aggregate`] of run records together with compacted cells
+/// ([`super::cells`]): a cell's runs are its aggregate's and the records'
+/// (a run in both counts once, the aggregate's), its per-time sums the
+/// aggregate's plus the records' series in run order.
+pub fn aggregate_with(records: &[RunRecord], cells: &[CellAggregate]) -> Vec<CellSummary> {
+    let mut by_cell: BTreeMap<&CellKey, (Vec<&RunRecord>, SumsMap)> = BTreeMap::new();
+    for c in cells {
+        let e = by_cell.entry(&c.cell).or_default();
+        e.0.extend(c.runs.iter());
+        c.sums.add_to(&mut e.1);
+    }
+    let mut fresh: Vec<&RunRecord> = records.iter().collect();
+    fresh.sort_by(|a, b| a.cell.cmp(&b.cell).then(a.run.cmp(&b.run)));
+    for r in fresh {
+        let e = by_cell.entry(&r.cell).or_default();
+        if e.0.iter().any(|x| x.run == r.run) {
+            continue;
+        }
+        e.0.push(r);
+        add_series(&mut e.1, &r.series);
     }
     by_cell
         .into_iter()
-        .map(|(cell, mut recs)| {
+        .map(|(cell, (mut recs, sums))| {
             recs.sort_by_key(|r| r.run);
-            summarize_cell(cell, &recs)
+            summarize_cell(cell, &recs, &sums)
         })
         .collect()
 }

@@ -221,6 +221,37 @@ pub struct ReportArgs {
     pub quiet: bool,
 }
 
+/// `auvnav compact`'s arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CompactArgs {
+    /// Study folder whose run records are folded into per-cell aggregates.
+    #[arg(long = "in")]
+    pub input: PathBuf,
+    /// No summary line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `auvnav compact`: fold a study folder's run records into its cells'
+/// aggregates ([`super::cells::compact`]).
+pub fn run_compact_cli(args: CompactArgs) -> Result<()> {
+    let out = super::cells::compact(&args.input)?;
+    if !args.quiet {
+        eprintln!(
+            "compact: {} run record(s) folded into {} cell aggregate(s) under {}{}",
+            out.folded,
+            out.cells,
+            args.input.join("cells").display(),
+            if out.duplicates > 0 {
+                format!("; {} already there, removed", out.duplicates)
+            } else {
+                String::new()
+            }
+        );
+    }
+    Ok(())
+}
+
 impl MontecarloArgs {
     /// The study options these arguments ask for.
     pub fn to_options(&self) -> Result<StudyOptions> {

@@ -5,6 +5,7 @@
 pub mod aggregate;
 #[cfg(feature = "gpu")]
 pub mod batch;
+pub mod cells;
 pub mod cli;
 pub mod commands;
 pub mod figures;

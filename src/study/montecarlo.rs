@@ -156,6 +156,11 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyOutcome> {
     std::fs::create_dir_all(&opts.out).map_err(|e| Error::io(&opts.out, e))?;
     bind_folder(&opts.out, &spec)?;
 
+    // runs folded into the cells' aggregates (`auvnav compact`) are done too
+    let folded: BTreeSet<(CellKey, u64)> = super::cells::load_cells(&opts.out)?
+        .into_iter()
+        .flat_map(|a| a.runs.into_iter().map(|r| (r.cell, r.run)))
+        .collect();
     let mut jobs = Vec::new();
     let mut skipped = 0;
     for run in 0..opts.runs {
@@ -163,9 +168,10 @@ pub fn run_study(opts: &StudyOptions) -> Result<StudyOutcome> {
             continue;
         }
         for &case in &opts.cases {
-            let (have, missing): (Vec<_>, Vec<_>) = cells_of(opts, case)
-                .into_iter()
-                .partition(|c| c.run_path(&opts.out, run).exists());
+            let (have, missing): (Vec<_>, Vec<_>) =
+                cells_of(opts, case).into_iter().partition(|c| {
+                    c.run_path(&opts.out, run).exists() || folded.contains(&(c.clone(), run))
+                });
             skipped += have.len();
             if !missing.is_empty() {
                 jobs.push(Job {

@@ -16,7 +16,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::aggregate::{aggregate, nees_interval, CellSummary, MeanSe, NeesSummary};
+use super::aggregate::{aggregate_with, nees_interval, CellSummary, MeanSe, NeesSummary};
+use super::cells::{load_cells, CellAggregate};
 use super::figures::{spans, Chart, Curve};
 use super::montecarlo::StudySpec;
 use super::records::{
@@ -92,6 +93,7 @@ pub fn report(opts: &ReportOptions) -> Result<ReportOutcome> {
     let mut merged: BTreeMap<(CellKey, u64), RunRecord> = BTreeMap::new();
     let (mut duplicates, mut conflicts) = (0, 0);
     let mut sessions: Vec<SessionRecord> = Vec::new();
+    let mut compacted: Vec<CellAggregate> = Vec::new();
     for dir in &opts.dirs {
         let other = StudySpec::read(dir)?;
         spec.check_same(
@@ -117,10 +119,48 @@ pub fn report(opts: &ReportOptions) -> Result<ReportOutcome> {
                 }
             }
         }
+        for c in load_cells(dir)? {
+            match compacted
+                .iter_mut()
+                .find(|a: &&mut CellAggregate| a.cell == c.cell)
+            {
+                None => compacted.push(c),
+                Some(a) => {
+                    // shards of one cell, each compacted: fold the second
+                    // into the first (runs it already has count once)
+                    let mut map = super::cells::SumsMap::new();
+                    a.sums.add_to(&mut map);
+                    for r in c.runs {
+                        if a.runs.iter().any(|x| x.run == r.run) {
+                            duplicates += 1;
+                        } else {
+                            a.runs.push(r);
+                        }
+                    }
+                    c.sums.add_to(&mut map);
+                    a.sums = super::cells::TimeSums::from_map(&map);
+                    a.runs.sort_by_key(|r| r.run);
+                }
+            }
+        }
         sessions.extend(load_sessions(dir)?);
     }
+    // a record that a compacted cell also holds counts once
+    merged.retain(|(cell, run), r| {
+        let dup = compacted
+            .iter()
+            .find(|a| &a.cell == cell)
+            .and_then(|a| a.runs.iter().find(|x| x.run == *run));
+        if let Some(x) = dup {
+            duplicates += 1;
+            if x.metrics != r.metrics {
+                conflicts += 1;
+            }
+        }
+        dup.is_none()
+    });
     let records: Vec<RunRecord> = merged.into_values().collect();
-    let mut cells = aggregate(&records);
+    let mut cells = aggregate_with(&records, &compacted);
     cells.sort_by_key(|c| table_order(&c.cell));
     let out = opts.out.clone().unwrap_or_else(|| first.clone());
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
@@ -133,8 +173,13 @@ pub fn report(opts: &ReportOptions) -> Result<ReportOutcome> {
             }
         }
     }
+    let tracks: Vec<&RunRecord> = records
+        .iter()
+        .chain(compacted.iter().flat_map(|c| c.runs.iter()))
+        .filter(|r| r.track.is_some())
+        .collect();
     let figures = if opts.figures {
-        draw_figures(&out, &cells, &records, &truth)?
+        draw_figures(&out, &cells, &tracks, &truth)?
     } else {
         Vec::new()
     };
@@ -142,7 +187,7 @@ pub fn report(opts: &ReportOptions) -> Result<ReportOutcome> {
     let json = SummaryJson {
         spec: &spec,
         folders: opts.dirs.iter().map(|d| d.display().to_string()).collect(),
-        records: records.len(),
+        records: records.len() + compacted.iter().map(|c| c.runs.len()).sum::<usize>(),
         duplicates,
         conflicts,
         sessions: sessions.len(),
@@ -154,9 +199,9 @@ pub fn report(opts: &ReportOptions) -> Result<ReportOutcome> {
     write_atomic(&out.join("summary.md"), &md)?;
     Ok(ReportOutcome {
         out,
-        cells,
         figures,
-        records: records.len(),
+        records: json.records,
+        cells,
         duplicates,
         conflicts,
     })
@@ -349,7 +394,7 @@ fn color_of(labels: &[String], label: &str) -> usize {
 fn draw_figures(
     out: &Path,
     cells: &[CellSummary],
-    records: &[RunRecord],
+    records: &[&RunRecord],
     truth: &BTreeMap<u32, TruthTrack>,
 ) -> Result<Vec<PathBuf>> {
     let fig = out.join("figures");
