@@ -284,3 +284,72 @@ fn a_compacted_study_reports_the_same_and_resumes() {
         assert_eq!(x.rmse_pos_submerged_m, y.rmse_pos_submerged_m);
     }
 }
+
+/// A diverging filter must not set the axis of a comparison figure: on a log
+/// axis, a curve that peaks more than two decades above the (lower) median of
+/// the curves' peaks is drawn clipped and labelled "off scale" with its peak,
+/// and the axis then spans only the others (case 2's cross-track figure had
+/// its floor at 1.8 m, six decades under a 1.8e6 m bootstrap, and hid the
+/// MAPR-against-UKF comparison below it). Curves of one scale are untouched.
+#[test]
+fn a_diverging_curve_is_clipped_and_labelled_not_the_axis() {
+    let ramp = |lo: f64, hi: f64| -> Vec<(f64, f64)> {
+        (0..=100)
+            .map(|i| (f64::from(i), lo * (hi / lo).powf(f64::from(i) / 100.0)))
+            .collect()
+    };
+    let chart = |with_diverging: bool| {
+        let mut curves = vec![
+            Curve::line("ukf", ramp(0.05, 1.5), 0),
+            Curve::line("mapr", ramp(0.02, 2.0), 1),
+        ];
+        if with_diverging {
+            curves.push(Curve::line("bootstrap", ramp(0.1, 1.8e6), 2));
+        }
+        Chart {
+            title: "cross-track".into(),
+            x_label: "t (s)".into(),
+            y_label: "m".into(),
+            log_y: true,
+            log_x: false,
+            equal_aspect: false,
+            shade_x: Vec::new(),
+            curves,
+        }
+    };
+    let clipped = chart(true).to_svg().unwrap();
+    assert!(
+        clipped.contains("bootstrap (off scale, max 1.80e6)"),
+        "no off-scale label in the SVG"
+    );
+    // the axis reaches down to the others' decades: a tick at 0.1 m or below
+    // (six decades under 1.8e6 m the floor would be 1.8 m)
+    let texts = |svg: &str| -> Vec<String> {
+        svg.split("<text")
+            .skip(1)
+            .filter_map(|t| {
+                Some(
+                    t.split_once('>')?
+                        .1
+                        .split_once("</text>")?
+                        .0
+                        .trim()
+                        .to_string(),
+                )
+            })
+            .collect()
+    };
+    let has_small_tick = |svg: &str| {
+        texts(svg)
+            .iter()
+            .any(|t| ["0.1", "0.01", "0.05", "0.02"].contains(&t.as_str()))
+    };
+    assert!(has_small_tick(&clipped), "the axis lost the small decades");
+    assert!(
+        !texts(&clipped).iter().any(|t| t == "1e6"),
+        "the diverging curve set the axis"
+    );
+    let plain = chart(false).to_svg().unwrap();
+    assert!(!plain.contains("off scale"));
+    assert!(has_small_tick(&plain));
+}

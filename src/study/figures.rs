@@ -144,6 +144,18 @@ fn fmt_tick(v: f64, log: bool) -> String {
     }
 }
 
+/// A curve's largest value for its legend: three significant digits.
+fn fmt_max(v: f64) -> String {
+    if (1e-3..1e5).contains(&v.abs()) {
+        format!("{v:.3}")
+            .trim_end_matches('0')
+            .trim_end_matches('.')
+            .to_string()
+    } else {
+        format!("{v:.2e}")
+    }
+}
+
 fn padded(lo: f64, hi: f64, frac: f64) -> Range<f64> {
     if !(lo.is_finite() && hi.is_finite()) {
         return 0.0..1.0;
@@ -154,9 +166,10 @@ fn padded(lo: f64, hi: f64, frac: f64) -> Range<f64> {
 
 impl Chart {
     /// Transformed points of each curve (log y clamped at six decades
-    /// below the largest value).
-    fn transformed(&self) -> Vec<Vec<(f64, f64)>> {
-        let pts: Vec<Vec<(f64, f64)>> = self
+    /// below the largest value), with the curves that run off the scale of
+    /// the others clipped at a ceiling (see [`Chart::off_scale`]).
+    fn transformed(&self) -> (Vec<Vec<(f64, f64)>>, Vec<Option<f64>>) {
+        let mut pts: Vec<Vec<(f64, f64)>> = self
             .curves
             .iter()
             .map(|c| {
@@ -166,16 +179,78 @@ impl Chart {
                     .collect()
             })
             .collect();
-        if !self.log_y {
-            return pts;
+        let clipped = self.off_scale(&pts);
+        if let Some(ceiling) = clipped
+            .iter()
+            .flatten()
+            .next()
+            .map(|_| self.ceiling(&pts, &clipped))
+        {
+            for (c, off) in pts.iter_mut().zip(&clipped) {
+                if off.is_some() {
+                    c.iter_mut().for_each(|p| p.1 = p.1.min(ceiling));
+                }
+            }
         }
-        let top = pts.iter().flatten().map(|p| p.1).fold(f64::MIN, f64::max);
-        pts.into_iter()
-            .map(|c| c.into_iter().map(|(x, y)| (x, y.max(top - 6.0))).collect())
+        if self.log_y {
+            let top = pts.iter().flatten().map(|p| p.1).fold(f64::MIN, f64::max);
+            for c in &mut pts {
+                c.iter_mut().for_each(|p| p.1 = p.1.max(top - 6.0));
+            }
+        }
+        (pts, clipped)
+    }
+
+    /// For each curve, `Some(its largest y in data units)` where it runs off
+    /// the scale of the others: its largest (transformed) y lies more than
+    /// two decades (log y) or a factor of 100 (linear y, positive values)
+    /// above the lower median of the curves' maxima. Such a curve (a
+    /// diverging filter) would otherwise set the axis and flatten every
+    /// other curve; it is drawn clipped at the ceiling and labelled.
+    fn off_scale(&self, pts: &[Vec<(f64, f64)>]) -> Vec<Option<f64>> {
+        let maxima: Vec<Option<f64>> = pts
+            .iter()
+            .map(|c| c.iter().map(|p| p.1).reduce(f64::max))
+            .collect();
+        let mut sorted: Vec<f64> = maxima.iter().flatten().copied().collect();
+        if self.equal_aspect || sorted.len() < 2 {
+            return vec![None; pts.len()];
+        }
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[(sorted.len() - 1) / 2];
+        let off = |m: f64| {
+            if self.log_y {
+                m > median + 2.0
+            } else {
+                median > 0.0 && m > 100.0 * median
+            }
+        };
+        maxima
+            .iter()
+            .map(|m| {
+                m.filter(|&m| off(m))
+                    .map(|m| if self.log_y { 10f64.powf(m) } else { m })
+            })
             .collect()
     }
 
-    fn ranges(&self, pts: &[Vec<(f64, f64)>]) -> (Range<f64>, Range<f64>) {
+    /// The ceiling the off-scale curves are clipped at: half a decade (log
+    /// y) or half again (linear y) above the largest value of the others.
+    fn ceiling(&self, pts: &[Vec<(f64, f64)>], clipped: &[Option<f64>]) -> f64 {
+        let top = pts
+            .iter()
+            .zip(clipped)
+            .filter(|(_, off)| off.is_none())
+            .flat_map(|(c, _)| c.iter().map(|p| p.1))
+            .fold(f64::MIN, f64::max);
+        if self.log_y {
+            top + 0.5
+        } else {
+            1.5 * top
+        }
+    }
+
+    fn ranges(&self, pts: &[Vec<(f64, f64)>], clipped: &[Option<f64>]) -> (Range<f64>, Range<f64>) {
         let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
         for &(x, y) in pts.iter().flatten() {
             x0 = x0.min(x);
@@ -183,7 +258,12 @@ impl Chart {
             y0 = y0.min(y);
             y1 = y1.max(y);
         }
-        for c in &self.curves {
+        for (c, _) in self
+            .curves
+            .iter()
+            .zip(clipped)
+            .filter(|(_, off)| off.is_none())
+        {
             for &(x, y, h) in &c.error_bars {
                 if let (Some(x), Some(lo), Some(hi)) = (
                     tx(x, self.log_x),
@@ -228,8 +308,8 @@ impl Chart {
         root: &DrawingArea<DB, Shift>,
     ) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
         root.fill(&WHITE)?;
-        let pts = self.transformed();
-        let (xr, yr) = self.ranges(&pts);
+        let (pts, clipped) = self.transformed();
+        let (xr, yr) = self.ranges(&pts, &clipped);
         let (ly, lx) = (self.log_y, self.log_x);
         let mut chart = ChartBuilder::on(root)
             .caption(&self.title, ("sans-serif", 22))
@@ -270,8 +350,14 @@ impl Chart {
                 )))?;
             }
         }
-        for (c, p) in self.curves.iter().zip(pts) {
+        for ((c, p), off) in self.curves.iter().zip(pts).zip(&clipped) {
             let col = color(c.color);
+            let label = match off {
+                Some(m) if !c.label.is_empty() => {
+                    format!("{} (off scale, max {})", c.label, fmt_max(*m))
+                }
+                _ => c.label.clone(),
+            };
             // 2 px: plotters joins wider polylines with unlimited mitres,
             // which spike out of the plot on noisy curves
             let style = col.stroke_width(2);
@@ -280,12 +366,12 @@ impl Chart {
             } else {
                 chart.draw_series(LineSeries::new(p, style))?
             };
-            if !c.label.is_empty() {
-                drawn.label(c.label.as_str()).legend(move |(x, y)| {
+            if !label.is_empty() {
+                drawn.label(label).legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 22, y)], col.stroke_width(3))
                 });
             }
-            for &(x, y, h) in &c.error_bars {
+            for &(x, y, h) in c.error_bars.iter().filter(|_| off.is_none()) {
                 let (Some(xx), Some(yc)) = (tx(x, lx), tx(y, ly)) else {
                     continue;
                 };
