@@ -251,3 +251,46 @@ fn particle_section_of_config_is_used() {
         "bad.toml:3:",
     );
 }
+
+/// `benches/device_check.sh` runs only on a machine with a GPU, so CI checks
+/// it here: bash accepts its syntax, and every option it passes to an
+/// `auvnav` subcommand is one that subcommand's `--help` lists (a renamed
+/// flag would otherwise be found only on the device, in its few minutes).
+#[test]
+fn device_check_script_parses_and_uses_real_options() {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/device_check.sh");
+    let o = Command::new("bash")
+        .arg("-n")
+        .arg(&script)
+        .output()
+        .expect("bash runs");
+    ok(&o);
+    let text = fs::read_to_string(&script).unwrap();
+    let mut checked = 0;
+    let lines: Vec<&str> = text.lines().collect();
+    for (i, line) in lines.iter().enumerate() {
+        let Some(rest) = line.split("\"$bin\" ").nth(1) else {
+            continue;
+        };
+        let sub = rest.split_whitespace().next().unwrap();
+        // the command and its continuation lines
+        let mut words: Vec<&str> = rest.split_whitespace().collect();
+        let mut j = i;
+        while lines[j].trim_end().ends_with('\\') {
+            j += 1;
+            words.extend(lines[j].split_whitespace());
+        }
+        let help = auvnav(&[sub, "--help"]);
+        ok(&help);
+        let help = String::from_utf8_lossy(&help.stdout).to_string();
+        for w in words.iter().filter(|w| w.starts_with("--")) {
+            assert!(
+                help.contains(&format!("{w} ")) || help.contains(&format!("{w}\n")),
+                "device_check.sh line {}: `auvnav {sub}` has no option {w}",
+                i + 1
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 15, "only {checked} options found in the script");
+}
