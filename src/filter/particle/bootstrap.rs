@@ -2,8 +2,13 @@
 //! transition prior as the proposal (the propagate stage draws the process
 //! noise), the likelihood as the weight, then either SIR (resample after
 //! every update) or SIS with resampling when `N_eff < threshold * N`
-//! (`[particle] resample`, `ess_threshold`, default 0.5), with optional
-//! roughening.
+//! (`[particle] resample`, `ess_threshold`, default 0.5), then roughening
+//! (Gordon, Salmond & Smith 1993; `[particle] roughening`, by default
+//! velocity 3e-3 m/s, position 5e-3 m, attitude 1e-3 rad after every
+//! resampling: why, with the measurements, in
+//! [`super::config::ParticleConfig::roughening`] and README). The
+//! chapter's textbook form (multinomial resampling after every update, no
+//! roughening, no re-spread) is `configs/textbook_bootstrap.toml`.
 //!
 //! Degeneracy: when every weight underflows (uniform weights are used
 //! instead) or `N_eff < collapse_ess`, the event is counted, the population

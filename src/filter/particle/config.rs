@@ -17,9 +17,9 @@
 //! compass_injection = true   # compass pins the attitude for MCL/MAPR draws
 //! filter_index = 0           # Philox key word (batched filters)
 //! [roughening]               # after every resampling (0 = none), 1-sigma
-//! vel = 0.0
-//! pos = 0.0
-//! att = 0.0
+//! vel = 3e-3
+//! pos = 5e-3
+//! att = 1e-3
 //! gyro_bias = 0.0
 //! accel_bias = 0.0
 //! [kernel_floor]             # added to every kernel, 1-sigma
@@ -221,8 +221,21 @@ impl Default for RbpfParams {
     }
 }
 
-fn zero_roughening() -> ErrorSigmas {
-    ErrorSigmas::ZERO
+/// The default roughening (see [`ParticleConfig::roughening`]): half the
+/// finest sensor's figure for the sub-states a sensor observes (velocity:
+/// DVL beam sigma 5.5e-3 m/s -> 3e-3 m/s; attitude: compass tilt sigma
+/// 2e-3 rad -> 1e-3 rad), the kernel floor's 5e-3 m for position (a tenth
+/// of the depth sensor's sigma), none for the biases.
+pub const DEFAULT_ROUGHENING: ErrorSigmas = ErrorSigmas {
+    vel: 3e-3,
+    pos: 5e-3,
+    att: 1e-3,
+    gyro_bias: 0.0,
+    accel_bias: 0.0,
+};
+
+fn default_roughening() -> ErrorSigmas {
+    DEFAULT_ROUGHENING
 }
 
 /// The particle filters' parameters (see the module docs for the TOML form).
@@ -248,9 +261,21 @@ pub struct ParticleConfig {
     pub metropolis_epsilon: f64,
     /// Metropolis resampling: cap on iterations. Default 256.
     pub metropolis_max_iter: usize,
-    /// Roughening after resampling (Gordon, Salmond & Smith 1993), 1-sigma
-    /// per component. Default 0 (none).
-    #[serde(default = "zero_roughening")]
+    /// Roughening after every resampling of the bootstrap, auxiliary, MCL
+    /// and regularised filters (Gordon, Salmond & Smith 1993, section 4),
+    /// 1-sigma per component (m/s, m, rad, rad/s, m/s^2). Default
+    /// [`DEFAULT_ROUGHENING`]: velocity 3e-3 m/s, position 5e-3 m, attitude
+    /// 1e-3 rad, nothing for the biases (a table that names only some keys
+    /// takes the others from [`ErrorSigmas::default`], the kernel floor's). Measured on the quick mission (issue 15; README, "The particle
+    /// filters"): without it the proposal's spread per update (gyro and
+    /// accelerometer white noise only, 1e-4 rad and 2.4e-4 m/s between
+    /// updates) is far below the errors the 10-state model leaves (velocity
+    /// NEES 7.9 per 3 dof in case 1; in case 2 the unmodelled biases drift
+    /// 5e-4 rad and 1.4e-3 m/s per update, the cloud cannot follow, the
+    /// weights collapse at every update and the bootstrap filter diverges to
+    /// 4e4 m). The chapter's textbook filter (none) is
+    /// `configs/textbook_bootstrap.toml`.
+    #[serde(default = "default_roughening")]
     pub roughening: ErrorSigmas,
     /// Multiplies the kernel bandwidth `h_opt` (74). Default 1.
     pub kernel_scale: f64,
@@ -283,7 +308,7 @@ impl Default for ParticleConfig {
             collapse_ess: 1.5,
             metropolis_epsilon: 0.01,
             metropolis_max_iter: 256,
-            roughening: ErrorSigmas::ZERO,
+            roughening: DEFAULT_ROUGHENING,
             kernel_scale: 1.0,
             kernel_floor: ErrorSigmas::default(),
             mcl_fraction: 0.05,

@@ -1,0 +1,136 @@
+//! Regression tests of issue 15, item 3: the bootstrap filter with the
+//! default roughening follows the track in case 2 (before: 4e4 m) and its
+//! position cloud is no longer orders of magnitude narrower than its error;
+//! the chapter's textbook bootstrap stays reproducible from
+//! `configs/textbook_bootstrap.toml`.
+
+mod particle_util;
+
+use auvnav::filter::api::Filter;
+use auvnav::filter::navigator::{Navigator, NavigatorConfig};
+use auvnav::filter::particle::{build_particle_filter, ErrorSigmas, ParticleKind, ResamplePolicy};
+use auvnav::filter::resampling::ResamplingScheme;
+use auvnav::filter::FilterConfig;
+use auvnav::log::MissionLog;
+use particle_util::{init_from_truth, mission, samples};
+
+/// Submerged position RMSE (m) and mean position NEES per degree of freedom
+/// (the estimate's own 3 x 3 position covariance), at 1 Hz against truth.
+fn submerged_scores(filter: Box<dyn Filter>, log: &MissionLog) -> (f64, f64) {
+    let truth = log.truth.as_ref().expect("truth");
+    let surface = log
+        .meta
+        .scenario
+        .as_ref()
+        .map_or(0.5, |s| s.surface_depth_m);
+    let t0 = filter.time();
+    let mut nav = Navigator::new(filter, NavigatorConfig::default()).expect("navigator");
+    let samples = samples(log, t0);
+    let (mut si, mut sum2, mut nees, mut n) = (0, 0.0, 0.0, 0usize);
+    for (k, tr) in truth.iter().enumerate() {
+        if k % 100 != 0 || tr.t <= t0 {
+            continue;
+        }
+        while si < samples.len() && samples[si].t() <= tr.t {
+            nav.push(samples[si]).expect("push");
+            si += 1;
+        }
+        let e = nav.estimate();
+        if tr.pos[2] <= surface || (e.t - tr.t).abs() > 1e-6 {
+            continue;
+        }
+        let d = e.pos - nalgebra::Vector3::from(tr.pos);
+        assert!(
+            d.iter().all(|x| x.is_finite()),
+            "non-finite estimate at t = {}",
+            tr.t
+        );
+        sum2 += d.norm_squared();
+        let ci = e
+            .cov_pos
+            .try_inverse()
+            .expect("position covariance invertible");
+        nees += d.dot(&(ci * d)) / 3.0;
+        n += 1;
+    }
+    assert!(n > 100, "too few submerged instants: {n}");
+    ((sum2 / n as f64).sqrt(), nees / n as f64)
+}
+
+fn bootstrap_scores(case: u32, n: usize, seed: u64) -> (f64, f64) {
+    let log = mission(false, case);
+    let fcfg = FilterConfig::default();
+    let mut pcfg = fcfg.particle;
+    pcfg.particles = n;
+    let init = init_from_truth(&log, &fcfg);
+    let f = build_particle_filter(
+        ParticleKind::Bootstrap,
+        &pcfg,
+        &fcfg,
+        &init,
+        &log.meta,
+        seed,
+    )
+    .expect("filter");
+    submerged_scores(f, &log)
+}
+
+/// Case 2 (gyro bias 0.01 rad/s, accelerometer bias 0.01 m/s^2 the 10-state
+/// model does not carry) on the quick mission at N = 200: the bootstrap
+/// filter stays within 10x of its case-1 error (issue 15's acceptance; it
+/// was 4e4 m against 2.6 m before the default roughening), and in both cases
+/// the mean position NEES per dof stays below 300 (a regression bound, not
+/// a consistency claim: it was 1e5 to 1e18 before; an ideal filter gives
+/// 1).
+#[test]
+fn bootstrap_case2_follows_the_track() {
+    let (e1, nees1) = bootstrap_scores(1, 200, 1);
+    let (e2, nees2) = bootstrap_scores(2, 200, 1);
+    println!("bootstrap N=200: case 1 {e1:.3} m (NEES/dof {nees1:.1}), case 2 {e2:.3} m (NEES/dof {nees2:.1})");
+    assert!(e1 < 3.0, "case 1 submerged RMSE {e1} m");
+    assert!(e2 < 10.0 * e1, "case 2 {e2} m against case 1 {e1} m");
+    assert!(
+        nees1 < 300.0 && nees2 < 300.0,
+        "position NEES per dof {nees1}, {nees2}"
+    );
+}
+
+/// `configs/textbook_bootstrap.toml` is the chapter's (71)-(72): multinomial
+/// resampling after every update, no roughening, no floor; and run on the
+/// first 20 s of the quick mission it resamples at every update.
+#[test]
+fn textbook_config_is_sir() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/textbook_bootstrap.toml");
+    let fcfg = FilterConfig::from_file(&path).expect("the textbook config parses");
+    let p = fcfg.particle;
+    assert_eq!(p.resample, ResamplePolicy::Always);
+    assert_eq!(p.resampling, ResamplingScheme::Multinomial);
+    assert_eq!(p.roughening, ErrorSigmas::ZERO);
+    assert_eq!(p.kernel_floor, ErrorSigmas::ZERO);
+    let defaults = FilterConfig::default();
+    assert_eq!(
+        fcfg.process, defaults.process,
+        "process noise stays the shared default"
+    );
+    let mut log = mission(false, 1);
+    for v in [&mut log.imu] {
+        if let Some(rows) = v.as_mut() {
+            rows.retain(|r| r.t <= 20.0);
+        }
+    }
+    let mut pcfg = p;
+    pcfg.particles = 64;
+    let init = init_from_truth(&log, &fcfg);
+    let f = build_particle_filter(ParticleKind::Bootstrap, &pcfg, &fcfg, &init, &log.meta, 3)
+        .expect("filter");
+    let mut nav = Navigator::new(f, NavigatorConfig::default()).expect("navigator");
+    for s in samples(&log, init.t) {
+        if s.t() <= 20.0 {
+            nav.push(s).expect("push");
+        }
+    }
+    let st = nav.filter().particle_stats().expect("particle stats");
+    assert!(st.updates > 100, "updates {}", st.updates);
+    assert_eq!(st.resamples, st.updates, "SIR resamples after every update");
+}
