@@ -10,6 +10,8 @@
 //! 3. `x_k^i` = the ancestor `x_{k-1}^{a_i}` propagated through the steps
 //!    with noise (slot `i`'s Philox counters, independent of the choice of
 //!    ancestor);
+//!    then roughened (`[particle] roughening`, as after every resampling;
+//!    the roughening is part of the proposal, like the process noise);
 //! 4. second-stage weights (77): `w_k^i ∝ p(y_k | x_k^i) / p(y_k | mu_k^{a_i})`.
 //!
 //! The population [`super::core::ParticleCore::predict_batch`] propagated
@@ -82,6 +84,10 @@ pub fn update(core: &mut ParticleCore, inp: &WeightInput) -> Result<Option<(f32,
     let noisy = core.propagate_params(true);
     propagate(&mut core.spare, &steps, &noisy);
     std::mem::swap(&mut core.p, &mut core.spare);
+    // the first-stage resampling is roughened like every other (`[particle]
+    // roughening`, part of the proposal): without it the unmodelled biases
+    // of case 2 outrun the IMU noise and the filter diverged (1.7e3 m)
+    core.roughen();
     // 4. second-stage weights (77)
     core.logw.fill(0.0);
     weight(&core.p, &mut core.logw, inp);
