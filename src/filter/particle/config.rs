@@ -266,7 +266,8 @@ pub struct ParticleConfig {
     /// 1-sigma per component (m/s, m, rad, rad/s, m/s^2). Default
     /// [`DEFAULT_ROUGHENING`]: velocity 3e-3 m/s, position 5e-3 m, attitude
     /// 1e-3 rad, nothing for the biases (a table that names only some keys
-    /// takes the others from [`ErrorSigmas::default`], the kernel floor's). Measured on the quick mission (issue 15; README, "The particle
+    /// takes the others from [`ErrorSigmas::default`], the kernel floor's).
+    /// Measured on the quick mission (issue 15; README, "The particle
     /// filters"): without it the proposal's spread per update (gyro and
     /// accelerometer white noise only, 1e-4 rad and 2.4e-4 m/s between
     /// updates) is far below the errors the 10-state model leaves (velocity
