@@ -1,26 +1,22 @@
 //! CPU and GPU paths side by side: each check is written once over the
 //! [`Backend`] trait, run on the CPU twins and on the GPU (lavapipe in CI),
-//! and the two results compared with a named tolerance that prints both
-//! sides on failure.
+//! and the two results compared bit for bit ([`f32::to_bits`]), printing
+//! both sides of the first differences on failure.
 //!
-//! Tolerances and why:
-//! - Philox words: identical (u32 arithmetic only).
-//! - normals: 8e-6 absolute per unit of |z| (log, sqrt, cos, sin are not
-//!   correctly rounded in WGSL; |z| < 5.8).
-//! - reductions of identical inputs: 1e-6 relative (same tree, same
-//!   correctly rounded adds: the bits agree in practice).
-//! - shifted weights from log-weights: identical (the integer exp of
-//!   shared/expfix.wgsl, not WGSL's `exp`, which is off by up to ~25 ulp);
-//!   sums and N_eff 1e-6 relative (bit-identical in practice).
-//! - moments: 1e-6 relative to the larger side plus 1e-6 of the spread
-//!   (the final division is 2.5 ulp on the GPU).
-//! - propagation: 1e-5 relative to max(|x|, 1) per component after a batch
-//!   of 14 IMU steps (WGSL's sqrt, division and fused multiply-adds differ
-//!   from the CPU's in the last bits; SPEC's target);
-//! - scan of identical weights: 2 ulp (only + and min: the bits agree).
-//! - ancestors: at least 99.9% identical per scheme, both from the same CDF
-//!   and through each path's own chain from the log-weights (with identical
-//!   weights and a bit-identical scan they are all identical in practice).
+//! Why bit equality is the expectation: every kernel does its CPU twin's
+//! f32 operations in the twin's order, with `+ - * /` and `sqrt` only (the
+//! Philox words are u32 arithmetic; the normals go through the shared
+//! straight-line `ln_positive` and `cos_sin_turn`, not WGSL's `log`, `cos`
+//! and `sin`; the weights through the integer exp of `shared/expfix.wgsl`,
+//! not WGSL's `exp`; reductions and scans use the same tree on both sides;
+//! the ancestors come from the same CDF by the same search). That holds
+//! where the driver rounds `+ - * /` and `sqrt` correctly and does not fuse
+//! a multiply and an add, as lavapipe does; WGSL allows a driver 2.5 ulp
+//! for division and fused multiply-adds, and a driver that uses them fails
+//! these tests at the last bit (SPEC's own target, 1e-3 m over a mission,
+//! is `tests/gpu_equivalence_mission.rs`). Independent bounds beside the
+//! equality: scans against f64 prefix sums, N_eff in [1, N], no
+//! zero-weight ancestor.
 #![cfg(feature = "gpu")]
 
 use auvnav::backend::cpu::propagate::{propagate, ImuStep, PropagateParams};
@@ -279,7 +275,7 @@ fn log_weights(n: u32, b: u32, spread: f32) -> Vec<f32> {
 }
 
 /// A named comparison: counts the elements outside `tol(cpu, gpu)`, and on
-/// failure prints the first few with both sides.
+/// failure prints the first few with both sides (and their distance in ulp).
 fn compare_f32(name: &str, cpu: &[f32], gpu: &[f32], tol: impl Fn(f32, f32) -> bool) -> usize {
     assert_eq!(cpu.len(), gpu.len(), "{name}: lengths");
     let bad: Vec<usize> = (0..cpu.len()).filter(|&i| !tol(cpu[i], gpu[i])).collect();
@@ -295,9 +291,30 @@ fn compare_f32(name: &str, cpu: &[f32], gpu: &[f32], tol: impl Fn(f32, f32) -> b
         bad.len()
     );
     for &i in bad.iter().take(8) {
-        eprintln!("  {name}[{i}]: cpu {:e} gpu {:e}", cpu[i], gpu[i]);
+        eprintln!(
+            "  {name}[{i}]: cpu {:e} gpu {:e} ({} ulp)",
+            cpu[i],
+            gpu[i],
+            ulps(cpu[i], gpu[i])
+        );
     }
     bad.len()
+}
+
+/// Bit equality (NaN payloads included).
+fn same_bits(a: f32, b: f32) -> bool {
+    a.to_bits() == b.to_bits()
+}
+
+/// Asserts `cpu` and `gpu` equal bit for bit, naming the first differences.
+fn assert_bits(name: &str, cpu: &[f32], gpu: &[f32]) {
+    let bad = compare_f32(name, cpu, gpu, same_bits);
+    assert_eq!(
+        bad,
+        0,
+        "{name}: {bad} of {} values differ in bits",
+        cpu.len()
+    );
 }
 
 fn ulps(a: f32, b: f32) -> u32 {
@@ -310,10 +327,6 @@ fn ulps(a: f32, b: f32) -> u32 {
         }
     };
     key(a).abs_diff(key(b))
-}
-
-fn rel(eps: f32) -> impl Fn(f32, f32) -> bool {
-    move |a, b| (a - b).abs() <= eps * a.abs().max(b.abs()) || a.to_bits() == b.to_bits()
 }
 
 #[test]
@@ -331,19 +344,20 @@ fn philox_words_are_identical_and_normals_close() {
         }
         assert_eq!(differ, 0, "{differ} of {n} Philox blocks differ ({rng:?})");
     }
+    // Box-Muller through the shared ln_positive and cos_sin_turn and one
+    // sqrt on both sides (WGSL's log/cos/sin, off by up to 2^-11, unused).
     let rng = RngParams::new(SEED, 3, STEP);
     let c: Vec<f32> = Cpu.normals(rng, n).concat();
     let g: Vec<f32> = gpu.normals(rng, n).concat();
-    // WGSL bounds cos/sin only in absolute terms, 2^-11 on [-pi, pi], so
-    // z = r cos(theta) (r < 5.8) may be off by r 2^-11 where cos crosses 0:
-    // every normal within that, all but 1e-4 of them within 8e-6 relative.
-    let wgsl_bound = |a: f32, b: f32| (a - b).abs() <= 5.8 * 2f32.powi(-11);
-    assert_eq!(compare_f32("normals (WGSL bound)", &c, &g, wgsl_bound), 0);
-    let close = |a: f32, b: f32| (a - b).abs() <= 8e-6 * a.abs().max(1.0);
-    let bad = compare_f32("normals (8e-6)", &c, &g, close);
+    assert_bits("normals", &c, &g);
+    // and they are normals: mean within 5 sigma of 0, variance of 1
+    let m = c.iter().map(|&z| f64::from(z)).sum::<f64>() / c.len() as f64;
+    let v = c.iter().map(|&z| (f64::from(z) - m).powi(2)).sum::<f64>() / c.len() as f64;
+    let k = (c.len() as f64).sqrt();
+    assert!(m.abs() < 5.0 / k, "normals' mean {m}");
     assert!(
-        bad * 10_000 <= c.len(),
-        "{bad} normals off by more than 8e-6"
+        (v - 1.0).abs() < 5.0 * 2f64.sqrt() / k,
+        "normals' variance {v}"
     );
 }
 
@@ -363,32 +377,28 @@ fn check_reductions(a: &dyn Backend, b: &dyn Backend) {
         for op in [ReduceOp::Max, ReduceOp::Sum, ReduceOp::SumSq] {
             let name = format!("{op:?} n={n} b={segs} ({} vs {})", a.name(), b.name());
             let (ra, rb) = (a.reduce(op, &x, n), b.reduce(op, &x, n));
-            assert_eq!(compare_f32(&name, &ra, &rb, rel(1e-6)), 0, "{name}");
+            assert_bits(&name, &ra, &rb);
         }
     }
 }
 
 #[test]
-fn reductions_agree_within_1e6_relative() {
+fn reductions_are_bit_identical() {
     let Some(gpu) = gpu() else { return };
     check_reductions(&Cpu, &gpu);
 }
 
 #[test]
-fn weight_chain_and_moments_agree() {
+fn weight_chain_and_moments_are_bit_identical() {
     let Some(gpu) = gpu() else { return };
     for (n, segs) in [(1_000u32, 1u32), (100_000, 1), (4_000, 16)] {
         let logw = log_weights(n, segs, 3.0);
         let ((wc, sc), (wg, sg)) = (Cpu.weights(&logw, n), gpu.weights(&logw, n));
         let name = format!("weights n={n} b={segs}");
-        assert_eq!(
-            compare_f32(&name, &wc, &wg, |a, b| ulps(a, b) <= 64),
-            0,
-            "{name}"
-        );
+        assert_bits(&name, &wc, &wg);
         let (sc, sg): (Vec<f32>, Vec<f32>) = (sc.concat(), sg.concat());
         let name = format!("weight stats n={n} b={segs}");
-        assert_eq!(compare_f32(&name, &sc, &sg, rel(1e-6)), 0, "{name}");
+        assert_bits(&name, &sc, &sg);
         // N_eff between 1 and N.
         assert!(sc.chunks(4).all(|s| s[3] >= 1.0 && s[3] <= n as f32));
         // Moments of a 10-component state: position-like offsets with metre
@@ -405,23 +415,13 @@ fn weight_chain_and_moments_agree() {
             Cpu.moments(&wc, &wsum, &x, n, d),
             gpu.moments(&wc, &wsum, &x, n, d),
         );
-        let name = format!("means n={n} b={segs}");
-        assert_eq!(
-            compare_f32(&name, &mc, &mg, |a, b| (a - b).abs()
-                <= 1e-6 * a.abs().max(1.0)),
-            0
-        );
-        let name = format!("covariance n={n} b={segs}");
-        assert_eq!(
-            compare_f32(&name, &cc, &cg, |a, b| (a - b).abs()
-                <= 1e-6 * a.abs().max(1.0)),
-            0
-        );
+        assert_bits(&format!("means n={n} b={segs}"), &mc, &mg);
+        assert_bits(&format!("covariance n={n} b={segs}"), &cc, &cg);
     }
 }
 
 #[test]
-fn scans_agree_within_ulps_and_never_step_down() {
+fn scans_are_bit_identical_and_never_step_down() {
     let Some(gpu) = gpu() else { return };
     for (n, segs) in [
         (1_000u32, 1u32),
@@ -434,11 +434,7 @@ fn scans_agree_within_ulps_and_never_step_down() {
         let (w, _) = Cpu.weights(&log_weights(n, segs, 3.0), n);
         let (c, g) = (Cpu.scan(&w, n), gpu.scan(&w, n));
         let name = format!("scan n={n} b={segs}");
-        assert_eq!(
-            compare_f32(&name, &c, &g, |a, b| ulps(a, b) <= 2),
-            0,
-            "{name}"
-        );
+        assert_bits(&name, &c, &g);
         for (s, seg) in g.chunks(n as usize).enumerate() {
             let down = seg.windows(2).filter(|p| p[1] < p[0]).count();
             assert_eq!(
@@ -499,19 +495,11 @@ fn check_resampling(a: &dyn Backend, b: &dyn Backend, n: u32, segs: u32) {
         );
         let name = format!("{scheme} n={n} b={segs} same input");
         let share = identical(&name, &same_input.0, &same_input.1);
-        assert!(
-            share >= 0.999,
-            "{name}: only {:.4}% identical",
-            100.0 * share
-        );
+        assert!(share == 1.0, "{name}: only {:.4}% identical", 100.0 * share);
         let chain_b = b.resample(scheme, src_b, n, rng, 16);
         let name = format!("{scheme} n={n} b={segs} each path's own chain");
         let share = identical(&name, &same_input.0, &chain_b);
-        assert!(
-            share >= 0.999,
-            "{name}: only {:.4}% identical",
-            100.0 * share
-        );
+        assert!(share == 1.0, "{name}: only {:.4}% identical", 100.0 * share);
         assert!(
             chain_b.iter().all(|&x| x < n),
             "{name}: ancestor out of range"
@@ -551,10 +539,7 @@ fn gather_copies_the_chosen_rows() {
         .collect();
     let x: Vec<f32> = (0..d * total).map(|k| k as f32 * 0.5).collect();
     let (c, g) = (Cpu.gather(&anc, &x, n, d), gpu.gather(&anc, &x, n, d));
-    assert_eq!(
-        compare_f32("gather", &c, &g, |a, b| a.to_bits() == b.to_bits()),
-        0
-    );
+    assert_bits("gather", &c, &g);
 }
 
 /// A 14-step batch (one DVL interval at 100 Hz) of a turning, accelerating
@@ -640,15 +625,11 @@ fn check_propagation(
         worst = worst.max((p - q).abs() / p.abs().max(1.0));
     }
     println!("{name}: worst difference {worst:.2e} of max(|x|, 1)");
-    assert_eq!(
-        compare_f32(&name, &ra, &rb, |p, q| (p - q).abs()
-            <= 1e-5 * p.abs().max(1.0)),
-        0
-    );
+    assert_bits(&name, &ra, &rb);
 }
 
 #[test]
-fn propagated_states_agree_within_1e5() {
+fn propagated_states_are_bit_identical() {
     let Some(gpu) = gpu() else { return };
     check_propagation(&Cpu, &gpu, 10_000, 1, 10, false);
     check_propagation(&Cpu, &gpu, 10_000, 1, 16, false);

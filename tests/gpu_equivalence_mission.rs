@@ -1,16 +1,20 @@
 //! The GPU bootstrap and MAPR filters against the CPU ones over the whole
-//! quick mission (single filters) and its first [`T_END`] s (batches) (case 1, N = 512, `--init truth`), driven by the
-//! same Navigator with the estimates read at 10 Hz: every estimate within
-//! 1e-3 m of the CPU's (SPEC), for one filter and for both members of a
-//! batch of two; the submissions and round trips of the replay (no round
-//! trip per IMU step). One driver, run per backend through
-//! `Box<dyn Filter>`.
+//! quick mission (single filters, GPS fixes) and its first [`T_END`] s
+//! (batches of two, and single filters fed the GPS pseudo-ranges instead of
+//! the fixes: the surface start with GPS and the dive), case 1, N = 512,
+//! `--init truth`, driven by the same Navigator with the estimates read at
+//! 10 Hz. Every estimate is compared whole ([`EstimateDiff`]): position
+//! within 1e-3 m of the CPU's (SPEC), and velocity, attitude, the
+//! covariances and N_eff within the bounds of [`Bounds::SAME_POPULATION`];
+//! the submissions and round trips of the replay (no round trip per IMU
+//! step). One driver, run per backend through `Box<dyn Filter>`.
 #![cfg(feature = "gpu")]
 
 mod particle_util;
 
 use std::sync::{Arc, Mutex};
 
+use auvnav::attitude::{quat_conj, quat_mul, quat_to_rotvec};
 use auvnav::backend::gpu::gpu_or_skip;
 use auvnav::filter::api::{
     Estimate, Filter, FilterStats, Measurement, SensorSample, Snapshot, UpdateOutcome,
@@ -19,9 +23,9 @@ use auvnav::filter::navigator::{Navigator, NavigatorConfig};
 use auvnav::filter::particle::{
     GpuParticleBatch, GpuParticleFilter, ParticleConfig, ParticleFilter, ParticleKind,
 };
-use auvnav::filter::FilterConfig;
+use auvnav::filter::{FilterConfig, GpsMode};
 use auvnav::log::{ImuRow, MissionLog};
-use particle_util::{init_from_truth, mission, samples};
+use particle_util::{init_from_truth, mission, samples, samples_with_pseudoranges};
 
 const N: usize = 512;
 
@@ -43,19 +47,19 @@ fn pcfg(filter_index: u32) -> ParticleConfig {
     }
 }
 
-/// The same body for every backend: push the log, read the estimate after
-/// every 10th IMU sample (10 Hz).
-fn run(f: Box<dyn Filter>, log: &MissionLog) -> Vec<Estimate> {
-    run_until(f, log, T_END)
-}
-
-/// [`run`] up to mission time `t_end` (s).
-fn run_until(f: Box<dyn Filter>, log: &MissionLog, t_end: f64) -> Vec<Estimate> {
+/// The same body for every backend: push the log's samples (GPS fixes, or
+/// pseudo-ranges with `gps`), read the estimate after every 10th IMU sample
+/// (10 Hz), up to mission time `t_end` (s).
+fn run_until(f: Box<dyn Filter>, log: &MissionLog, gps: GpsMode, t_end: f64) -> Vec<Estimate> {
     let t0 = f.time();
+    let all = match gps {
+        GpsMode::Fix => samples(log, t0),
+        GpsMode::Pseudorange => samples_with_pseudoranges(log, t0),
+    };
     let mut nav = Navigator::new(f, NavigatorConfig::default()).expect("navigator");
     let mut out = Vec::new();
     let mut imu = 0;
-    for s in samples(log, t0).into_iter().take_while(|s| s.t() <= t_end) {
+    for s in all.into_iter().take_while(|s| s.t() <= t_end) {
         let is_imu = matches!(s, SensorSample::Imu(_));
         nav.push(s).expect("push");
         if is_imu {
@@ -113,50 +117,157 @@ impl Filter for BatchFilter {
     }
 }
 
-fn max_pos_diff(a: &[Estimate], b: &[Estimate]) -> (f64, f64) {
-    assert_eq!(a.len(), b.len());
-    let mut worst = (0.0f64, 0.0);
-    for (x, y) in a.iter().zip(b) {
-        assert!((x.t - y.t).abs() < 1e-9);
-        let d = (x.pos - y.pos).norm();
-        if d > worst.0 {
-            worst = (d, x.t);
+/// The largest difference between two runs' estimates in each quantity,
+/// with the time it was seen (s).
+#[derive(Debug, Clone, Copy, Default)]
+struct EstimateDiff {
+    /// |p_a - p_b| (m).
+    pos: (f64, f64),
+    /// |v_a - v_b| (m/s, body).
+    vel: (f64, f64),
+    /// Rotation angle of q_a^-1 (x) q_b (rad).
+    att: (f64, f64),
+    /// Largest element of |P_a - P_b| over the 9x9 [dv, dp, dtheta]
+    /// covariance, relative to its largest diagonal element.
+    cov: (f64, f64),
+    /// |N_eff,a - N_eff,b| / N.
+    ess: (f64, f64),
+}
+
+impl EstimateDiff {
+    fn of(a: &[Estimate], b: &[Estimate]) -> EstimateDiff {
+        assert_eq!(a.len(), b.len(), "estimate counts");
+        let mut d = EstimateDiff::default();
+        let worse = |w: &mut (f64, f64), x: f64, t: f64| {
+            // a NaN on either side is the worst difference there is
+            let x = if x.is_nan() { f64::INFINITY } else { x };
+            if x > w.0 {
+                *w = (x, t);
+            }
+        };
+        for (x, y) in a.iter().zip(b) {
+            assert!((x.t - y.t).abs() < 1e-9, "times {} and {}", x.t, y.t);
+            worse(&mut d.pos, (x.pos - y.pos).norm(), x.t);
+            worse(&mut d.vel, (x.vel - y.vel).norm(), x.t);
+            let dq = quat_mul(&quat_conj(&x.q), &y.q);
+            worse(&mut d.att, quat_to_rotvec(&dq).norm(), x.t);
+            let (pa, pb) = (
+                x.cov_nav.expect("particle filters give the 9x9 covariance"),
+                y.cov_nav.expect("particle filters give the 9x9 covariance"),
+            );
+            let scale = pa.diagonal().max().max(pb.diagonal().max());
+            worse(&mut d.cov, (pa - pb).abs().max() / scale, x.t);
+            let (ea, eb) = (x.ess.expect("N_eff"), y.ess.expect("N_eff"));
+            worse(&mut d.ess, (ea - eb).abs() / N as f64, x.t);
+        }
+        d
+    }
+
+    /// Asserts every quantity within `bounds`, naming the first that is not.
+    fn assert_within(&self, what: &str, bounds: &Bounds) {
+        eprintln!("{what}: {self}");
+        for (name, (x, t), bound) in [
+            ("position (m)", self.pos, bounds.pos),
+            ("velocity (m/s)", self.vel, bounds.vel),
+            ("attitude (rad)", self.att, bounds.att),
+            ("covariance (relative)", self.cov, bounds.cov),
+            ("N_eff (of N)", self.ess, bounds.ess),
+        ] {
+            assert!(
+                x <= bound,
+                "{what}: {name} differs by {x:e} at t = {t:.2} s (bound {bound:e})"
+            );
         }
     }
-    worst
+}
+
+impl std::fmt::Display for EstimateDiff {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "max |dp| {:.2e} m (t {:.1}), |dv| {:.2e} m/s (t {:.1}), attitude {:.2e} rad (t {:.1}), \
+             covariance {:.2e} relative (t {:.1}), N_eff {:.2e} of N (t {:.1})",
+            self.pos.0,
+            self.pos.1,
+            self.vel.0,
+            self.vel.1,
+            self.att.0,
+            self.att.1,
+            self.cov.0,
+            self.cov.1,
+            self.ess.0,
+            self.ess.1
+        )
+    }
+}
+
+/// Largest differences allowed between two estimates of the same population.
+struct Bounds {
+    pos: f64,
+    vel: f64,
+    att: f64,
+    cov: f64,
+    ess: f64,
+}
+
+impl Bounds {
+    /// The populations are bit-identical on both sides
+    /// (`tests/gpu_stage_debug.rs`); the estimates differ only by the
+    /// rounding of the f32 weighted moments that each side sums in its own
+    /// order (position offsets from `p_ref` of up to ~10^2 m: f32 ulp 8e-6
+    /// m). SPEC's target for the position; the rest at 100 f32 ulps of
+    /// each quantity's scale (velocity ~1.5 m/s, a unit quaternion, the
+    /// covariance relative to its largest variance, N_eff relative to N),
+    /// far below what a population that moved apart would give.
+    const SAME_POPULATION: Bounds = Bounds {
+        pos: 1e-3,
+        vel: 1e-5,
+        att: 1e-5,
+        cov: 1e-5,
+        ess: 1e-5,
+    };
 }
 
 /// SPEC's CPU-GPU equivalence target for one filter over the whole quick
-/// mission: every estimate within
-/// 1e-3 m of the CPU filter's (measured on lavapipe: 4.8e-7 m at worst,
-/// the two populations equal bit for bit but for the estimate's own
-/// rounding); and the submissions and round trips of the replay: one round
-/// trip per 10 Hz estimate, never one per IMU step.
+/// mission with GPS fixes: every estimate's position within 1e-3 m of the
+/// CPU filter's, and its velocity, attitude, covariance and N_eff within
+/// [`Bounds::SAME_POPULATION`]; and the submissions and round trips of the
+/// replay: one round trip per 10 Hz estimate, never one per IMU step.
 #[test]
 fn gpu_bootstrap_within_a_millimetre_of_the_cpu() {
-    single_within_a_millimetre(ParticleKind::Bootstrap);
+    single_filter(ParticleKind::Bootstrap, GpsMode::Fix, WHOLE);
 }
 
 /// The same for MAPR (nomination, partial resampling, kernel and
-/// measurement draws all on the device; measured on lavapipe: see the
-/// printed line).
+/// measurement draws all on the device).
 #[test]
 fn gpu_mapr_within_a_millimetre_of_the_cpu() {
-    single_within_a_millimetre(ParticleKind::Mapr);
+    single_filter(ParticleKind::Mapr, GpsMode::Fix, WHOLE);
 }
 
-fn single_within_a_millimetre(kind: ParticleKind) {
+/// The same for both filters fed the GPS pseudo-ranges (`--gps
+/// pseudorange`: the weight kernel's pseudo-range likelihood) instead of
+/// the fixes, over the first [`T_END`] s (the surface start with GPS).
+#[test]
+fn gpu_filters_on_pseudoranges_match_the_cpu() {
+    single_filter(ParticleKind::Bootstrap, GpsMode::Pseudorange, T_END);
+    single_filter(ParticleKind::Mapr, GpsMode::Pseudorange, T_END);
+}
+
+fn single_filter(kind: ParticleKind, gps: GpsMode, t_end: f64) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let Some(ctx) = gpu_or_skip() else { return };
     let log = mission(false, 1);
-    let fcfg = FilterConfig::default();
+    let mut fcfg = FilterConfig::default();
+    fcfg.sensors.gps_mode = gps;
     let init = init_from_truth(&log, &fcfg);
     let seed = 11;
     let t = std::time::Instant::now();
     let cpu = run_until(
         Box::new(ParticleFilter::new(kind, &pcfg(0), &fcfg, &init, &log.meta, seed).unwrap()),
         &log,
-        WHOLE,
+        gps,
+        t_end,
     );
     let cpu_s = t.elapsed().as_secs_f64();
     let before = ctx.counts();
@@ -164,28 +275,32 @@ fn single_within_a_millimetre(kind: ParticleKind) {
     let gpu = run_until(
         Box::new(GpuParticleFilter::new(kind, &pcfg(0), &fcfg, &init, &log.meta, seed).unwrap()),
         &log,
-        WHOLE,
+        gps,
+        t_end,
     );
     let gpu_s = t.elapsed().as_secs_f64();
     let after = ctx.counts();
-    let imu_steps = log.imu.as_ref().map_or(0, |v| v.len());
+    let imu_steps = log.imu.as_ref().map_or(0, |v| {
+        v.iter().filter(|r| r.t > init.t && r.t <= t_end).count()
+    });
     let subs = after.submissions - before.submissions;
     let trips = after.round_trips - before.round_trips;
-    let (d, at) = max_pos_diff(&cpu, &gpu);
     eprintln!(
-        "{kind} N = {N}, {} estimates, {imu_steps} IMU samples: max |p_gpu - p_cpu| = {d:.3e} m \
-         (t = {at:.1} s); CPU {cpu_s:.1} s, GPU ({}) {gpu_s:.1} s; {subs} submissions, {trips} round trips",
+        "{kind} ({gps:?}) N = {N}, {} estimates, {imu_steps} IMU samples: CPU {cpu_s:.1} s, \
+         GPU ({}) {gpu_s:.1} s; {subs} submissions, {trips} round trips",
         cpu.len(),
         ctx.adapter_info()
     );
+    EstimateDiff::of(&gpu, &cpu)
+        .assert_within(&format!("{kind} ({gps:?})"), &Bounds::SAME_POPULATION);
     // One round trip per estimate (10 Hz), never one per IMU step.
     assert!(trips <= cpu.len() as u64 + 1, "{trips} round trips");
     assert!(trips * 5 < imu_steps as u64);
-    assert!(d <= 1e-3, "GPU estimate {d} m from the CPU's at t = {at}");
 }
 
-/// The same target for a batch of two (B = 2): each member within 1e-3 m
-/// of the CPU filter of its filter index at every estimate.
+/// The same targets for a batch of two (B = 2): each member against the
+/// CPU filter of its filter index at every estimate, over the first
+/// [`T_END`] s.
 #[test]
 fn gpu_batch_members_within_a_millimetre_of_the_cpu() {
     batch_within_a_millimetre(ParticleKind::Bootstrap);
@@ -205,9 +320,11 @@ fn batch_within_a_millimetre(kind: ParticleKind) {
     let init = init_from_truth(&log, &fcfg);
     let cpu: Vec<Vec<Estimate>> = (0..2)
         .map(|b| {
-            run(
+            run_until(
                 Box::new(ParticleFilter::new(kind, &pcfg(b), &fcfg, &init, &log.meta, 11).unwrap()),
                 &log,
+                GpsMode::Fix,
+                T_END,
             )
         })
         .collect();
@@ -219,17 +336,21 @@ fn batch_within_a_millimetre(kind: ParticleKind) {
         seen: Arc::clone(&seen),
         stats: FilterStats::default(),
     };
-    run(Box::new(batch), &log);
+    run_until(Box::new(batch), &log, GpsMode::Fix, T_END);
     let seen = seen.lock().unwrap();
     for (b, cpu_b) in cpu.iter().enumerate() {
         let member: Vec<Estimate> = seen.iter().map(|v| v[b].clone()).collect();
-        let (d, at) = max_pos_diff(&member, cpu_b);
-        eprintln!("{kind} batch member {b}: max |p_gpu - p_cpu| = {d:.3e} m (t = {at:.1} s)");
-        assert!(d <= 1e-3, "member {b} {d} m from the CPU's at t = {at}");
+        EstimateDiff::of(&member, cpu_b).assert_within(
+            &format!("{kind} batch member {b}"),
+            &Bounds::SAME_POPULATION,
+        );
     }
     // the two members are different filters (different Philox streams)
-    let (d01, _) = max_pos_diff(&cpu[0], &cpu[1]);
-    assert!(d01 > 1e-2, "filter indices 0 and 1 gave the same estimates");
+    let d01 = EstimateDiff::of(&cpu[0], &cpu[1]);
+    assert!(
+        d01.pos.0 > 1e-2,
+        "filter indices 0 and 1 gave the same estimates"
+    );
 }
 
 /// An estimate asked before any measurement (the run loop's first row) is

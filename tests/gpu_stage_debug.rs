@@ -39,7 +39,8 @@ struct Diff {
     vel: f64,
     quat: f64,
     logw: f64,
-    ess: (f32, f32),
+    /// N_eff of the last update, CPU (`None` before the first) and GPU.
+    ess: (Option<f32>, f32),
     resampled: (bool, bool),
     ancestors_differ: usize,
 }
@@ -75,14 +76,16 @@ fn compare(what: &str, cpu: &ParticleFilter, g: &DebugState) -> Diff {
             d.quat = d.quat.max(f64::from((qc - qg).abs()));
         }
         let (lc, lg) = (core.logw[i], g.log_weights[i]);
-        if lc != lg {
-            d.logw = d.logw.max(f64::from((lc - lg).abs()));
+        if lc.to_bits() != lg.to_bits() {
+            // a NaN on one side only counts as an infinite difference
+            let e = f64::from((lc - lg).abs());
+            d.logw = d.logw.max(if e.is_nan() { f64::INFINITY } else { e });
         }
         if core.ancestors[i] != g.ancestors[i] {
             d.ancestors_differ += 1;
         }
     }
-    d.ess = (core.pstats.last_ess.unwrap_or(n as f32), g.control[0]);
+    d.ess = (core.pstats.last_ess, g.control[0]);
     d
 }
 
@@ -284,7 +287,7 @@ fn stage_by_stage(kind: ParticleKind, t_end: f64) -> Vec<Diff> {
     for d in diffs.iter() {
         eprintln!(
             "t = {:.3} {:<16} |dp| {:.2e} m |dv| {:.2e} |dq| {:.2e} |dlogw| {:.2e} \
-             ess cpu {:.3} gpu {:.3} resampled {:?} ancestors differ {}",
+             ess cpu {:?} gpu {:.3} resampled {:?} ancestors differ {}",
             d.t,
             d.what,
             d.pos,
@@ -300,37 +303,57 @@ fn stage_by_stage(kind: ParticleKind, t_end: f64) -> Vec<Diff> {
     diffs
 }
 
-/// Prints the stage-by-stage differences over the first 2 s and asserts
-/// the two stay within rounding of each other (positions within 1e-4 m,
-/// the same log-likelihoods, resampling decisions and ancestors).
+/// Asserts one comparison point bit-identical: absolute positions (`p_ref +
+/// offset` in f64, so equal bits give 0), velocities, quaternions and
+/// log-weights equal, N_eff equal in bits after every update, the same
+/// resampling decision. `ancestors`: also the ancestor buffers where both
+/// just resampled.
+fn assert_identical(d: &Diff, ancestors: bool) {
+    let ess_same = match d.ess.0 {
+        Some(cpu) => cpu.to_bits() == d.ess.1.to_bits(),
+        None => true, // no update yet: nothing computed on either side
+    };
+    let both = d.resampled.0 && d.resampled.1;
+    assert!(
+        d.pos == 0.0
+            && d.vel == 0.0
+            && d.quat == 0.0
+            && d.logw == 0.0
+            && ess_same
+            && d.resampled.0 == d.resampled.1
+            && !(ancestors && both && d.ancestors_differ > 0),
+        "first divergence: {d:?}"
+    );
+}
+
+/// Prints the stage-by-stage differences over the first 2 s of the
+/// bootstrap filter and asserts every comparison point bit-identical
+/// ([`assert_identical`], ancestors included).
 #[test]
 fn gpu_and_cpu_stage_by_stage() {
     let Some(_) = gpu_or_skip() else { return };
     let diffs = stage_by_stage(ParticleKind::Bootstrap, 2.0);
+    assert!(diffs.len() > 20, "{} comparisons", diffs.len());
+    assert!(
+        diffs.iter().filter(|d| d.resampled.0).count() > 0,
+        "no resampling in the window: the ancestors were never compared"
+    );
     for d in diffs.iter() {
-        // the ancestor buffers are compared only where both just resampled
-        let both = d.resampled.0 && d.resampled.1;
-        assert!(
-            d.pos < 1e-4 && d.resampled.0 == d.resampled.1 && !(both && d.ancestors_differ > 0),
-            "first divergence: {d:?}"
-        );
+        assert_identical(d, true);
     }
 }
 
 /// The same for MAPR over the first 2 s (its partial resampling at every
-/// update: nomination, replacement weight, kernel, moves): the
-/// log-weights equal bit for bit after every update, the positions within
-/// 1e-4 m, the same full-resampling decisions. (The ancestor buffers hold
-/// different things on the two sides here and are not compared.)
+/// update: nomination, replacement weight, kernel draws through the
+/// straight-line exponential map, measurement draws): every comparison
+/// point bit-identical. (The ancestor buffers hold different things on the
+/// two sides here and are not compared.)
 #[test]
 fn gpu_and_cpu_mapr_stage_by_stage() {
     let Some(_) = gpu_or_skip() else { return };
     let diffs = stage_by_stage(ParticleKind::Mapr, 2.0);
     assert!(diffs.len() > 20, "{} comparisons", diffs.len());
     for d in diffs.iter() {
-        assert!(
-            d.pos < 1e-4 && d.logw == 0.0 && d.resampled.0 == d.resampled.1,
-            "first divergence: {d:?}"
-        );
+        assert_identical(d, false);
     }
 }

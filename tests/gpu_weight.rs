@@ -1,15 +1,15 @@
 //! `shaders/weight.wgsl` against its CPU twin `backend::cpu::weight`, one
 //! test per measurement type, on a batch of two filters with different
 //! measurements (so the per-filter parameters are checked too). Runs on any
-//! adapter (lavapipe here); skips without one unless CI is set.
+//! adapter (lavapipe in CI); without one it fails unless `AUVNAV_SKIP_GPU=1`
+//! ([`gpu_or_skip`]).
 //!
-//! Tolerance: the kernels do the CPU's f32 operations in the CPU's order,
-//! but atan2/asin (compass) come from the driver and a multiply-add may be
-//! fused, so each log-likelihood may differ by rounding: we allow
-//! `1e-5 (|l| + 1)` (a measured worst case is printed), and `5e-5 (|l| + 1)`
-//! for the compass, whose roll and pitch come from the driver's atan2 and
-//! asin (lavapipe measured ~1e-5: a few 1e-7 rad on a residual weighted by
-//! 1/sigma^2 = 400; Vulkan's precision rules allow more).
+//! Expectation: bit equality. The kernels do the CPU's f32 operations in
+//! the CPU's order with `+ - * /` and `sqrt` only (the compass's roll and
+//! pitch by the straight-line `atan2_f32`/`asin_f32` of `shared/trig.wgsl`,
+//! twin `backend::cpu::trig`, not the driver's), so a driver that rounds
+//! those correctly and fuses no multiply-add (lavapipe) gives the CPU's
+//! bits; the largest difference is printed when it does not.
 #![cfg(feature = "gpu")]
 
 use auvnav::backend::cpu::store::{Particles, StateModel, IP, IQ, IV};
@@ -77,7 +77,7 @@ fn both(inputs: &[WeightInput]) -> Option<(Vec<f32>, Vec<f32>)> {
     Some((cpu, gpu))
 }
 
-fn check(name: &str, inputs: &[WeightInput], tol: f32) {
+fn check(name: &str, inputs: &[WeightInput]) {
     let Some((cpu, gpu)) = both(inputs) else {
         return;
     };
@@ -86,7 +86,7 @@ fn check(name: &str, inputs: &[WeightInput], tol: f32) {
     for (i, (c, g)) in cpu.iter().zip(&gpu).enumerate() {
         let d = (c - g).abs() / (c.abs() + 1.0);
         worst = worst.max(d);
-        if !(d <= tol) {
+        if c.to_bits() != g.to_bits() {
             if bad < 5 {
                 eprintln!("{name}: particle {i}: cpu {c} gpu {g}");
             }
@@ -102,7 +102,7 @@ fn check(name: &str, inputs: &[WeightInput], tol: f32) {
         cpu.iter().any(|&l| l < -3.5),
         "{name}: weights did not move"
     );
-    assert_eq!(bad, 0, "{name}: {bad} log-weights beyond {tol} (|l| + 1)");
+    assert_eq!(bad, 0, "{name}: {bad} log-weights differ in bits");
 }
 
 #[test]
@@ -116,11 +116,7 @@ fn dvl_weights_match_the_cpu() {
             inv_var: (1.0 / (0.02f64 * 0.02)) as f32,
         })
     };
-    check(
-        "dvl",
-        &[inp([1.5, 0.0, 0.0]), inp([1.45, 0.02, -0.01])],
-        1e-5,
-    );
+    check("dvl", &[inp([1.5, 0.0, 0.0]), inp([1.45, 0.02, -0.01])]);
 }
 
 #[test]
@@ -138,11 +134,7 @@ fn compass_weights_match_the_cpu() {
             inv_var_field: 1.0 / (0.05 * 0.05),
         })
     };
-    check(
-        "compass",
-        &[inp(0.1, -0.05, 1.0), inp(-0.2, 0.1, 1.2)],
-        5e-5,
-    );
+    check("compass", &[inp(0.1, -0.05, 1.0), inp(-0.2, 0.1, 1.2)]);
 }
 
 #[test]
@@ -153,7 +145,7 @@ fn fix_weights_match_the_cpu() {
             inv_var: Vector3::new(1.0 / 6.25, 1.0 / 6.25, 1.0 / 25.0),
         })
     };
-    check("fix", &[inp([1.0, -2.0, 0.5]), inp([-3.0, 0.0, 2.0])], 1e-5);
+    check("fix", &[inp([1.0, -2.0, 0.5]), inp([-3.0, 0.0, 2.0])]);
 }
 
 #[test]
@@ -164,7 +156,7 @@ fn depth_weights_match_the_cpu() {
             inv_var: 1.0 / (0.5 * 0.5),
         })
     };
-    check("depth", &[inp(1.0), inp(-2.5)], 1e-5);
+    check("depth", &[inp(1.0), inp(-2.5)]);
 }
 
 #[test]
@@ -196,7 +188,7 @@ fn pseudorange_weights_match_the_cpu() {
             inv_var: 1.0 / 9.0,
         })
     };
-    check("pseudorange", &[sats(0.0), sats(0.7)], 1e-5);
+    check("pseudorange", &[sats(0.0), sats(0.7)]);
 }
 
 #[test]

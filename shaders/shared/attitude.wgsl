@@ -1,5 +1,7 @@
 // Quaternion helpers, scalar first [qw, qx, qy, qz], body -> NED.
 // Twin: src/attitude.rs (kept in sync with that file; same formulas, f32).
+// The exponential map of a rotation vector is quat_from_rotvec_f32 in
+// moves.wgsl (straight-line, twin backend::cpu::inject): no WGSL sin/cos.
 
 // Hamilton product a * b (attitude::quat_mul).
 fn quat_mul(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
@@ -14,17 +16,6 @@ fn quat_mul(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
 // Conjugate (attitude::quat_conj).
 fn quat_conj(q: vec4<f32>) -> vec4<f32> {
     return vec4<f32>(q.x, -q.y, -q.z, -q.w);
-}
-
-// Unit quaternion, eq. (14) (attitude::quat_normalize); identity for a zero
-// or non-finite norm.
-fn quat_normalize(q: vec4<f32>) -> vec4<f32> {
-    let n = sqrt(dot(q, q));
-    // n < 3.4e38 is false for +inf and NaN (no x != x test, which may fold).
-    if n > 0.0 && n < 3.4e38 {
-        return q / n;
-    }
-    return vec4<f32>(1.0, 0.0, 0.0, 0.0);
 }
 
 // Rotation matrix body -> NED, eq. (15) (attitude::rot_quat). WGSL matrices
@@ -49,19 +40,6 @@ fn t_quat_mul(q: vec4<f32>, w: vec3<f32>) -> vec4<f32> {
         q.w * w.x + q.x * w.y - q.y * w.z,
         -q.z * w.x + q.y * w.y + q.x * w.z,
     );
-}
-
-// Unit quaternion of a rotation vector (attitude::quat_from_rotvec): second
-// order Taylor below sqrt(f32 epsilon).
-fn quat_from_rotvec(rv: vec3<f32>) -> vec4<f32> {
-    let angle = sqrt(dot(rv, rv));
-    let half = angle / 2.0;
-    if angle < 3.4526698e-4 {
-        let w = 1.0 - angle * angle * 0.125;
-        return quat_normalize(vec4<f32>(w, rv * 0.5));
-    }
-    let s = sin(half) / angle;
-    return vec4<f32>(cos(half), rv * s);
 }
 
 // Angle wrapped into (-pi, pi] (attitude::wrap_angle; WGSL's float % is

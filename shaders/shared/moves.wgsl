@@ -86,7 +86,7 @@ fn jitter_particle(s: ptr<function, array<f32, 16>>, particle: u32, step: u32, k
         (*s)[MV_IV + c] += e[c];
         (*s)[MV_IP + c] += e[3u + c];
     }
-    let dq = quat_from_rotvec(vec3<f32>(e[6], e[7], e[8]));
+    let dq = quat_from_rotvec_f32(vec3<f32>(e[6], e[7], e[8]));
     let q = quat_unit(quat_mul(vec4<f32>((*s)[MV_IQ], (*s)[MV_IQ + 1u], (*s)[MV_IQ + 2u], (*s)[MV_IQ + 3u]), dq));
     (*s)[MV_IQ] = q.x;
     (*s)[MV_IQ + 1u] = q.y;
@@ -103,6 +103,21 @@ fn jitter_particle(s: ptr<function, array<f32, 16>>, particle: u32, step: u32, k
 fn half_angle_cos_sin(a: f32) -> vec2<f32> {
     let u = a * 0.07957747f;
     return cos_sin_turn(select(u, u + 1.0, u < 0.0));
+}
+
+// inject::quat_from_rotvec_f32: the exponential map of a rotation vector in
+// straight-line f32 (the squared norm summed left to right, not dot(); the
+// half angle's cos/sin by half_angle_cos_sin, not WGSL's sin/cos; one sqrt,
+// one division); (1 - a^2/8, rv/2) below sqrt(f32 epsilon).
+fn quat_from_rotvec_f32(rv: vec3<f32>) -> vec4<f32> {
+    let n2 = rv.x * rv.x + rv.y * rv.y + rv.z * rv.z;
+    let angle = sqrt(n2);
+    if angle < 3.4526698e-4 {
+        return vec4<f32>(1.0 - n2 * 0.125, rv.x * 0.5, rv.y * 0.5, rv.z * 0.5);
+    }
+    let cs = half_angle_cos_sin(angle);
+    let k = cs.y / angle;
+    return vec4<f32>(cs.x, rv.x * k, rv.y * k, rv.z * k);
 }
 
 // inject::quat_from_euler_f32: zyx Euler angles to a unit quaternion.

@@ -33,8 +33,19 @@ pub fn init_from_truth(log: &MissionLog, cfg: &FilterConfig) -> InitialState {
 }
 
 /// Every sensor row of the log as samples, in time order (IMU first among
-/// equal times), starting after `t0`.
+/// equal times), starting after `t0`; GPS as fixes (`gps_fix.csv`).
 pub fn samples(log: &MissionLog, t0: f64) -> Vec<SensorSample> {
+    sensor_samples(log, t0, false)
+}
+
+/// [`samples`] with the GPS as pseudo-ranges (`gps.csv`, one sample per
+/// satellite, an epoch's rows at equal times) instead of fixes, for a
+/// filter configured with `gps_mode = pseudorange`.
+pub fn samples_with_pseudoranges(log: &MissionLog, t0: f64) -> Vec<SensorSample> {
+    sensor_samples(log, t0, true)
+}
+
+fn sensor_samples(log: &MissionLog, t0: f64, pseudoranges: bool) -> Vec<SensorSample> {
     let mut v: Vec<SensorSample> = Vec::new();
     for r in log.imu.iter().flatten() {
         v.push(SensorSample::Imu(*r));
@@ -45,8 +56,16 @@ pub fn samples(log: &MissionLog, t0: f64) -> Vec<SensorSample> {
     for r in log.dvl.iter().flatten() {
         v.push(SensorSample::Dvl(*r));
     }
-    for r in log.gps_fix.iter().flatten() {
-        v.push(SensorSample::GpsFix(*r));
+    if pseudoranges {
+        let rows = log.gps.as_ref().expect("the simulated log has gps.csv");
+        assert!(!rows.is_empty(), "no pseudo-ranges in the log");
+        for r in rows {
+            v.push(SensorSample::Gps(*r));
+        }
+    } else {
+        for r in log.gps_fix.iter().flatten() {
+            v.push(SensorSample::GpsFix(*r));
+        }
     }
     for r in log.depth.iter().flatten() {
         v.push(SensorSample::Depth(*r));

@@ -54,11 +54,37 @@ const INV_4PI: f32 = 0.079_577_47;
 
 /// `(cos(a / 2), sin(a / 2))` in straight-line f32 by
 /// [`cos_sin_turn`] (twin of `half_angle_cos_sin` in
-/// `shaders/shared/moves.wgsl`), for `|a| < 4 pi`.
+/// `shaders/shared/moves.wgsl`), for `-4 pi < a < 4 pi 2^28` (the turn's
+/// reduction is exact; a few ulp below `4 pi`, growing with `a` above).
 #[inline]
 pub fn half_angle_cos_sin(a: f32) -> (f32, f32) {
     let u = a * INV_4PI;
     cos_sin_turn(if u < 0.0 { u + 1.0 } else { u })
+}
+
+/// `sqrt(f32::EPSILON)`: below this rotation angle (rad) the exponential
+/// map is taken to second order.
+const ROTVEC_SMALL: f32 = 3.452_669_8e-4;
+
+/// The unit quaternion (scalar first) of the rotation vector `rv` (rad,
+/// axis times angle), the exponential map `(cos(a/2), sin(a/2) rv / a)`, as
+/// [`crate::attitude::quat_from_rotvec`] but in straight-line f32 (twin of
+/// `quat_from_rotvec_f32` in `shaders/shared/moves.wgsl`, operation for
+/// operation): the squared norm summed left to right, one `sqrt`, the half
+/// angle's cosine and sine from [`half_angle_cos_sin`] (no libm or WGSL
+/// `sin`/`cos`), one division. Below `sqrt(f32::EPSILON)` rad it is
+/// `(1 - a^2/8, rv/2)`, unit within 2^-30 (the caller normalises the
+/// product it rotates); exact for `rv = 0`. Any angle below `4 pi 2^28`.
+#[inline(always)]
+pub fn quat_from_rotvec_f32(rv: [f32; 3]) -> [f32; 4] {
+    let n2 = rv[0] * rv[0] + rv[1] * rv[1] + rv[2] * rv[2];
+    let angle = n2.sqrt();
+    if angle < ROTVEC_SMALL {
+        return [1.0 - n2 * 0.125, rv[0] * 0.5, rv[1] * 0.5, rv[2] * 0.5];
+    }
+    let (c, s) = half_angle_cos_sin(angle);
+    let k = s / angle;
+    [c, rv[0] * k, rv[1] * k, rv[2] * k]
 }
 
 /// The unit quaternion (scalar first) of zyx Euler angles `(phi, theta,
@@ -170,6 +196,34 @@ mod tests {
             }
         }
         assert!(worst < 1e-6, "{worst}");
+    }
+
+    #[test]
+    fn the_straight_line_rotvec_quaternion_matches_the_f64_map() {
+        // against the f64 exponential map (libm sin/cos) of the same f32
+        // vector: within 3e-7 per component (a few ulp of 1) from 1e-9 rad
+        // to past 4 pi, both sides of the small-angle switch, every axis mix
+        let mut worst = 0.0f64;
+        for i in 0..4000 {
+            let a = 1e-9 * 10f64.powf(i as f64 * 10.2 / 4000.0); // to ~16 rad
+            let t = i as f64 * 0.37;
+            let axis = [
+                t.cos() * (0.5 * t).sin(),
+                t.sin() * (0.5 * t).sin(),
+                (0.5 * t).cos(),
+            ];
+            let rv = axis.map(|x| (a * x) as f32);
+            let q = quat_from_rotvec_f32(rv);
+            let want = crate::attitude::quat_from_rotvec(&Vector3::from(rv.map(f64::from)));
+            for k in 0..4 {
+                worst = worst.max((f64::from(q[k]) - want[k]).abs());
+            }
+        }
+        assert!(worst < 3e-7, "{worst}");
+        assert_eq!(quat_from_rotvec_f32([0.0; 3]), [1.0, 0.0, 0.0, 0.0]);
+        // a half turn about z: (cos pi/2, 0, 0, sin pi/2) within 1e-7
+        let q = quat_from_rotvec_f32([0.0, 0.0, std::f32::consts::PI]);
+        assert!(q[0].abs() < 1e-7 && (q[3] - 1.0).abs() < 1e-7, "{q:?}");
     }
 
     #[test]

@@ -17,12 +17,12 @@
 //! particles are first shrunk towards the weighted mean (Liu & West 2001,
 //! [`Kernel::with_shrinkage`]) so that the move keeps the covariance.
 
-use nalgebra::{DMatrix, Vector3};
+use nalgebra::DMatrix;
 
 use super::store::{ChunkMut, Particles, State, IP, IQ, IV};
 use super::{for_each_item, RngKey, CHUNK};
-use crate::attitude::quat_from_rotvec;
 use crate::backend::cpu::estimate::error_vector;
+use crate::backend::cpu::inject::quat_from_rotvec_f32;
 use crate::backend::cpu::propagate::{quat_mul4, quat_unit, LANES};
 use crate::backend::streams;
 
@@ -186,11 +186,8 @@ pub fn apply_kernel_columns(s: &mut State, eps: &[f32; 16], k: &Kernel, cols: &[
         s[IV + c] += e[c];
         s[IP + c] += e[3 + c];
     }
-    let dq = quat_from_rotvec(&Vector3::new(e[6], e[7], e[8]));
-    let q = quat_mul4(
-        [s[IQ], s[IQ + 1], s[IQ + 2], s[IQ + 3]],
-        [dq[0], dq[1], dq[2], dq[3]],
-    );
+    let dq = quat_from_rotvec_f32([e[6], e[7], e[8]]);
+    let q = quat_mul4([s[IQ], s[IQ + 1], s[IQ + 2], s[IQ + 3]], dq);
     s[IQ..IQ + 4].copy_from_slice(&quat_unit(q));
     if k.n_err == 15 {
         for c in 0..6 {

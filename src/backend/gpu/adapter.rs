@@ -73,22 +73,68 @@ pub struct TransferCounts {
     pub uploads: u64,
 }
 
-/// For tests: the shared context, or `None` with "skipping: no GPU adapter"
-/// printed when there is none and the environment variable `CI` is unset.
-/// Under `CI` (any value but empty, `0` or `false`) a missing adapter panics,
-/// so a broken install cannot pass as skipped.
+/// Whether the environment variable `name` is set to a true value (anything
+/// but empty, `0` or `false`).
+fn env_flag(name: &str) -> bool {
+    std::env::var(name)
+        .map(|v| !v.is_empty() && v != "0" && !v.eq_ignore_ascii_case("false"))
+        .unwrap_or(false)
+}
+
+/// What [`gpu_or_skip`] does without an adapter, from the environment: fail
+/// unless `AUVNAV_SKIP_GPU=1` is set, and fail under `CI` whatever
+/// `AUVNAV_SKIP_GPU` says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoAdapterRule {
+    /// The GPU test fails (the default, and always under `CI`).
+    Fail,
+    /// The GPU test returns early and says so on stderr
+    /// (`AUVNAV_SKIP_GPU=1`, `CI` unset).
+    Skip,
+}
+
+impl NoAdapterRule {
+    /// The rule the environment asks for: `Skip` only with
+    /// `AUVNAV_SKIP_GPU=1` and `CI` unset (or empty, `0`, `false`).
+    pub fn from_env() -> NoAdapterRule {
+        let skip = std::env::var("AUVNAV_SKIP_GPU").is_ok_and(|v| v == "1");
+        if skip && !env_flag("CI") {
+            NoAdapterRule::Skip
+        } else {
+            NoAdapterRule::Fail
+        }
+    }
+}
+
+/// For tests: the shared context. Without a usable adapter the calling test
+/// fails (panics, naming the error and how to skip), unless
+/// `AUVNAV_SKIP_GPU=1` is set and `CI` is not ([`NoAdapterRule`]); then it
+/// returns `None` and writes `SKIPPED <test name>: ...` to the process's
+/// stderr directly (not through `eprintln!`, which libtest captures and
+/// shows only for failed tests), so a skipped run says so on the terminal.
+/// Under `CI` a missing adapter fails even with `AUVNAV_SKIP_GPU=1`, so a
+/// broken install cannot pass as skipped.
 pub fn gpu_or_skip() -> Option<&'static GpuContext> {
     match GpuContext::shared() {
         Ok(ctx) => Some(ctx),
-        Err(e) => {
-            let ci = std::env::var("CI")
-                .map(|v| !v.is_empty() && v != "0" && !v.eq_ignore_ascii_case("false"))
-                .unwrap_or(false);
-            if ci {
-                panic!("CI is set but no GPU adapter is usable: {e}");
+        Err(e) => match NoAdapterRule::from_env() {
+            NoAdapterRule::Fail => panic!(
+                "no GPU adapter is usable: {e}. The GPU tests need one (Mesa lavapipe will do); \
+                 set AUVNAV_SKIP_GPU=1 to skip them (not honoured under CI)"
+            ),
+            NoAdapterRule::Skip => {
+                use std::io::Write;
+                let name = std::thread::current()
+                    .name()
+                    .unwrap_or("a GPU test")
+                    .to_string();
+                // Straight to fd 2: libtest's capture covers only the print
+                // macros. One write per skip, so parallel tests do not
+                // interleave within a line.
+                let line = format!("SKIPPED {name}: no GPU adapter ({e}); AUVNAV_SKIP_GPU=1\n");
+                let _ = std::io::stderr().write_all(line.as_bytes());
+                None
             }
-            println!("skipping: no GPU adapter ({e})");
-            None
-        }
+        },
     }
 }

@@ -14,7 +14,9 @@ pub mod scan;
 pub mod shaders;
 pub mod weight;
 
-pub use adapter::{gpu_or_skip, AdapterPreference, AdapterReport, GpuLimits, TransferCounts};
+pub use adapter::{
+    gpu_or_skip, AdapterPreference, AdapterReport, GpuLimits, NoAdapterRule, TransferCounts,
+};
 pub use context::GpuContext;
 pub use kernels::Kernels;
 pub use oneshot::GpuOps;
