@@ -330,7 +330,7 @@ fn ulps(a: f32, b: f32) -> u32 {
 }
 
 #[test]
-fn philox_words_are_identical_and_normals_close() {
+fn philox_words_and_normals_are_bit_identical() {
     let Some(gpu) = gpu() else { return };
     let n = 100_000;
     for rng in [

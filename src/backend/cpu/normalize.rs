@@ -28,6 +28,31 @@ pub fn normalize(
     logw: &mut [f32],
     w: &mut [f32],
 ) -> std::result::Result<LogWeightSummary, WeightError> {
+    normalize_inner(logw, w, None)
+}
+
+/// [`normalize`], and N_eff (70) as the GPU's `decide` (`shaders/normalize.wgsl`)
+/// takes it: `sum^2 / sum_sq` of the shifted weights `exp(logw - max)`
+/// before they are divided by `sum`, both by the GPU's tree
+/// ([`super::reduce::segmented_sum_sq`], the twin of the shader's
+/// reduction), so the CPU filter's N_eff, and its resampling decision, are
+/// the GPU's bits (`(sum w)^2 / sum w^2` of the normalised weights differs
+/// in the last bit). 1 on a collapse, as the GPU's `decide`.
+pub fn normalize_ess(
+    logw: &mut [f32],
+    w: &mut [f32],
+) -> (std::result::Result<LogWeightSummary, WeightError>, f32) {
+    let mut e = 1.0f32;
+    let res = normalize_inner(logw, w, Some(&mut e));
+    let e = if res.is_ok() { e } else { 1.0 };
+    (res, e)
+}
+
+fn normalize_inner(
+    logw: &mut [f32],
+    w: &mut [f32],
+    ess: Option<&mut f32>,
+) -> std::result::Result<LogWeightSummary, WeightError> {
     if logw.len() != w.len() {
         return Err(WeightError::LengthMismatch {
             log_weights: logw.len(),
@@ -66,6 +91,11 @@ pub fn normalize(
     );
     // sum >= 1: the maximum contributes exp(0)
     let sum = tree_sum(w);
+    if let Some(e) = ess {
+        // reduce::weight_stats' N_eff of one segment (q >= 1 here)
+        let q = super::reduce::segmented_sum_sq(w, n, 1)[0];
+        *e = if q > 0.0 { (sum * sum) / q } else { 0.0 };
+    }
     // ln by the polynomial the shader shares (rng.wgsl): WGSL's `log` is
     // accurate to a few ulp only, and differs between drivers
     let shift = max + ln_positive(sum);

@@ -18,11 +18,11 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{ParticleConfig, ParticleKind, ResamplePolicy};
 use super::setup::ParticleSetup;
-use crate::backend::cpu::estimate::{argmax, ess, weighted_moments, Moments};
+use crate::backend::cpu::estimate::{argmax, weighted_moments, Moments};
 use crate::backend::cpu::gather::gather;
 use crate::backend::cpu::jitter::{h_opt, jitter, Kernel};
 use crate::backend::cpu::kf_store::KfStore;
-use crate::backend::cpu::normalize::normalize;
+use crate::backend::cpu::normalize::{normalize, normalize_ess};
 use crate::backend::cpu::propagate::{propagate, ImuStep, PropagateParams};
 use crate::backend::cpu::rbpf_propagate::{rbpf_propagate, RbpfPropagateParams};
 use crate::backend::cpu::regularize::KernelScales;
@@ -328,9 +328,10 @@ impl ParticleCore {
     /// zero, or N_eff below `collapse_ess`). Returns `(ess, degenerate,
     /// all_zero)`; after an all-zero collapse the weights are uniform.
     pub fn normalise(&mut self, what: &str) -> (f32, bool, bool) {
-        let res = normalize(&mut self.logw, &mut self.w);
+        // N_eff from the shifted weights by the GPU's tree and formula, so
+        // the GPU filter takes the same resampling decisions bit for bit
+        let (res, e) = normalize_ess(&mut self.logw, &mut self.w);
         let all_zero = res.is_err();
-        let e = if all_zero { 1.0 } else { ess(&self.w) };
         let degenerate = all_zero || f64::from(e) < self.pcfg.collapse_ess;
         if degenerate {
             self.stats.degeneracy_events += 1;
