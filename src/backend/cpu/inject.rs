@@ -201,9 +201,12 @@ mod tests {
     #[test]
     fn the_straight_line_rotvec_quaternion_matches_the_f64_map() {
         // against the f64 exponential map (libm sin/cos) of the same f32
-        // vector: within 3e-7 per component (a few ulp of 1) from 1e-9 rad
-        // to past 4 pi, both sides of the small-angle switch, every axis mix
-        let mut worst = 0.0f64;
+        // vector, from 1e-9 rad to 16 rad, both sides of the small-angle
+        // switch, every axis mix: within 3e-7 per component (a few ulp of
+        // 1) up to pi (a kernel draw's rotation is far smaller), and above
+        // within 2 pi u 2^-23 + 3e-7 (u = a / 4 pi: rounding u to f32 moves
+        // the half angle by up to 2 pi u 2^-24)
+        let (mut worst_small, mut worst_big) = (0.0f64, 0.0f64);
         for i in 0..4000 {
             let a = 1e-9 * 10f64.powf(i as f64 * 10.2 / 4000.0); // to ~16 rad
             let t = i as f64 * 0.37;
@@ -215,11 +218,19 @@ mod tests {
             let rv = axis.map(|x| (a * x) as f32);
             let q = quat_from_rotvec_f32(rv);
             let want = crate::attitude::quat_from_rotvec(&Vector3::from(rv.map(f64::from)));
+            let u = a / (4.0 * std::f64::consts::PI);
             for k in 0..4 {
-                worst = worst.max((f64::from(q[k]) - want[k]).abs());
+                let d = (f64::from(q[k]) - want[k]).abs();
+                if a <= std::f64::consts::PI {
+                    worst_small = worst_small.max(d);
+                } else {
+                    let bound = 2.0 * std::f64::consts::PI * u * 2f64.powi(-23) + 3e-7;
+                    worst_big = worst_big.max(d / bound);
+                }
             }
         }
-        assert!(worst < 3e-7, "{worst}");
+        assert!(worst_small < 3e-7, "up to pi: {worst_small}");
+        assert!(worst_big < 1.0, "above pi: {worst_big} of the bound");
         assert_eq!(quat_from_rotvec_f32([0.0; 3]), [1.0, 0.0, 0.0, 0.0]);
         // a half turn about z: (cos pi/2, 0, 0, sin pi/2) within 1e-7
         let q = quat_from_rotvec_f32([0.0, 0.0, std::f32::consts::PI]);
