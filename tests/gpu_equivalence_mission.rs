@@ -212,19 +212,22 @@ struct Bounds {
 
 impl Bounds {
     /// The populations are bit-identical on both sides
-    /// (`tests/gpu_stage_debug.rs`); the estimates differ only by the
-    /// rounding of the f32 weighted moments that each side sums in its own
-    /// order (position offsets from `p_ref` of up to ~10^2 m: f32 ulp 8e-6
-    /// m). SPEC's target for the position; the rest at 100 f32 ulps of
-    /// each quantity's scale (velocity ~1.5 m/s, a unit quaternion, the
-    /// covariance relative to its largest variance, N_eff relative to N),
-    /// far below what a population that moved apart would give.
+    /// (`tests/gpu_stage_debug.rs`), and so is N_eff (both from the same
+    /// tree over the shifted weights): asserted equal. The estimates differ
+    /// only by the rounding of the f32 weighted moments, which each side
+    /// sums in its own order: the position within SPEC's 1e-3 m; velocity
+    /// and attitude within 1e-5 (about 100 f32 ulps of 1.5 m/s and of a unit
+    /// quaternion); the covariance, a sum of N products about the mean,
+    /// within 1e-4 of its largest variance (about 3 N f32 epsilons at N =
+    /// 512). Measured on lavapipe: 4.8e-7 m, 2.4e-7 m/s, 2.6e-7 rad and
+    /// 4.4e-6 over 60 s (the printed lines give each run's); a population
+    /// that moved apart gives 1e-2 and more.
     const SAME_POPULATION: Bounds = Bounds {
         pos: 1e-3,
         vel: 1e-5,
         att: 1e-5,
-        cov: 1e-5,
-        ess: 1e-5,
+        cov: 1e-4,
+        ess: 0.0,
     };
 }
 

@@ -2,16 +2,18 @@
 //! the quick mission, stage by stage. One filter (B = 1) on each side is
 //! fed the same Navigator calls; around every update the whole device
 //! state is read back ([`GpuParticleBatch::debug_read`]) and compared with
-//! the CPU core: the population after the propagation, the raw
-//! log-likelihoods of the measurement (bit for bit), the N_eff and
-//! resampling decision, the ancestors, the log-weights and the population
-//! after the update (positions compared absolute, `p_ref + offset`: only
-//! the CPU is asked for estimates here, so only it re-centres).
+//! the CPU core, every quantity bit for bit: the population after the
+//! propagation (positions absolute, `p_ref + offset`: no estimate is asked
+//! here, so neither side re-centres), velocities and quaternions, the raw
+//! log-likelihoods of the measurement, N_eff and the resampling decision,
+//! the ancestors, the log-weights and the population after the update.
 //!
-//! This is the test that found the last CPU-GPU mismatches (the
-//! quaternion increment form, libm's atan2/asin in the compass weight,
-//! nalgebra's pairwise `norm_squared` in the DVL weight, and WGSL's `log` in
-//! the normalisation); on lavapipe every stage is now bit-identical.
+//! This is the test that found the CPU-GPU mismatches (the quaternion
+//! increment form, libm's atan2/asin in the compass weight, nalgebra's
+//! pairwise `norm_squared` in the DVL weight, WGSL's `log` in the
+//! normalisation, N_eff taken from the normalised weights on the CPU and
+//! from the shifted ones on the GPU); on lavapipe every stage is now
+//! bit-identical.
 #![cfg(feature = "gpu")]
 
 mod particle_util;
