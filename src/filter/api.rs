@@ -522,6 +522,19 @@ pub trait Filter: Send {
         Ok(())
     }
 
+    /// Propagate through the steps `imu` that cover (part of) the interval
+    /// between the IMU samples at `from` and `to` (s), their input
+    /// interpolated or held by the caller ([`crate::filter::Navigator`]).
+    /// When the interval is an IMU gap (`[imu_gap]`) the CPU filters grow
+    /// their uncertainty to match (extra process noise: Kalman covariance,
+    /// particle spread), and refuse a gap over `[imu_gap] max_s` with an
+    /// error naming it. The default (GPU filters, stand-ins) is
+    /// [`Filter::predict_batch`].
+    fn predict_across(&mut self, imu: &[(ImuRow, f64)], from: f64, to: f64) -> Result<()> {
+        let _ = (from, to);
+        self.predict_batch(imu)
+    }
+
     /// Apply one measurement at the current time.
     fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome>;
 

@@ -29,6 +29,16 @@
 //! depth = 5.0
 //! gps_reset_after_s = 10.0 # reset position from GPS after this long rejected
 //! reset_after_s = 1.0      # same for compass (attitude), DVL (velocity), depth
+//! [gps_glitch]            # when a run of rejected GPS fixes resets the position
+//! cluster = 5.0            # sigmas: a rejected fix joins the run if it agrees with its mean
+//! min_fixes = 5            # fixes a run (or an undo) needs
+//! revert_s = 60.0          # s after a GPS reset during which fixes that agree with
+//!                          # the track before it undo it
+//! [imu_gap]                # IMU samples further apart than min_periods / [imu] rate_hz
+//! max_s = 10.0             # s: a longer gap is refused with an error
+//! min_periods = 2.0        # nominal IMU periods that make a gap
+//! accel_sigma = 0.05       # m/s^2: specific force unknown across a gap
+//! gyro_sigma = 0.005       # rad/s: rate unknown across a gap
 //! [sensors]
 //! compass = true
 //! dvl = true
@@ -182,6 +192,106 @@ impl Gates {
     }
 }
 
+/// `[gps_glitch]`: the GPS glitch logic (after PX4 EKF2 and ArduPilot
+/// EKF3, see [`crate::filter::kalman::glitch`]). A GPS fix the gate rejects
+/// joins the current run of rejections when its innovation (fix minus the
+/// filter's position) agrees with the run's mean within `cluster` sigmas of
+/// the fix noise, otherwise it starts a new run; the position is reset onto
+/// the GPS only when one run has lasted `[gates] gps_reset_after_s` with at
+/// least `min_fixes` fixes. For `revert_s` after such a reset, a run of
+/// `min_fixes` rejected fixes that agree with the track the filter had
+/// before it (the gate's test on the position minus the reset's shift)
+/// undoes the reset at once: the jump is then contradicted by the fixes
+/// that follow it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GpsGlitch {
+    /// Agreement of a rejected fix with its run (sigmas of the fix noise;
+    /// chi-square on 3 degrees of freedom as the gates). Default 5.
+    pub cluster: f64,
+    /// Fixes a run needs before a reset, and agreeing fixes an undo needs.
+    /// Default 5.
+    pub min_fixes: u32,
+    /// How long (s) after a GPS reset fixes may undo it (0: never). Default 60.
+    pub revert_s: f64,
+}
+
+impl Default for GpsGlitch {
+    fn default() -> Self {
+        GpsGlitch {
+            cluster: 5.0,
+            min_fixes: 5,
+            revert_s: 60.0,
+        }
+    }
+}
+
+/// `[imu_gap]`: IMU samples further apart than `min_periods` nominal periods
+/// (`1 / [imu] rate_hz`) are a gap: the filters propagate across it with the
+/// navigator's interpolated input and extra process noise, as if the
+/// specific force and the rate were unknown by `accel_sigma` and
+/// `gyro_sigma` over the gap (white noise of density `sigma^2 T` for a gap
+/// of `T` s, so the velocity's variance grows by `accel_sigma^2 T^2`); a
+/// gap longer than `max_s` is refused with an error.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ImuGap {
+    /// Longest gap propagated across (s). Default 10.
+    pub max_s: f64,
+    /// Nominal IMU periods that make a gap. Default 2.
+    pub min_periods: f64,
+    /// Specific-force uncertainty across a gap (m/s^2). Default 0.05.
+    pub accel_sigma: f64,
+    /// Rate uncertainty across a gap (rad/s). Default 0.005.
+    pub gyro_sigma: f64,
+}
+
+impl Default for ImuGap {
+    fn default() -> Self {
+        ImuGap {
+            max_s: 10.0,
+            min_periods: 2.0,
+            accel_sigma: 0.05,
+            gyro_sigma: 0.005,
+        }
+    }
+}
+
+impl ImuGap {
+    /// The extra noise densities `(accel ((m/s^2)^2 s), gyro ((rad/s)^2 s))`
+    /// for the interval `[from, to]` (s) between two IMU samples at
+    /// `rate_hz`: zero for an ordinary interval, `sigma^2 T` across a gap of
+    /// `T = to - from`; an error naming `imu_gap.max_s` for a gap over it.
+    pub fn extra_psd(&self, from: f64, to: f64, rate_hz: f64) -> Result<(f64, f64)> {
+        let gap = to - from;
+        if !(gap.is_finite()) {
+            return Err(Error::param(
+                "imu_gap",
+                format!("IMU samples at t = {from} s and t = {to} s: not a finite interval"),
+            ));
+        }
+        if gap > self.max_s {
+            return Err(Error::param(
+                "imu_gap.max_s",
+                format!(
+                    "no IMU sample between t = {from} s and t = {to} s (a gap of {gap:.3} s, \
+                     the rows of imu.csv at those times); expected at most {} s \
+                     (raise [imu_gap] max_s to propagate across it)",
+                    self.max_s
+                ),
+            ));
+        }
+        if rate_hz > 0.0 && gap * rate_hz > self.min_periods {
+            Ok((
+                self.accel_sigma.powi(2) * gap,
+                self.gyro_sigma.powi(2) * gap,
+            ))
+        } else {
+            Ok((0.0, 0.0))
+        }
+    }
+}
+
 /// `[sensors]`: which streams the filter uses.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -286,12 +396,23 @@ pub struct FilterConfig {
     pub ukf: UkfParams,
     /// `[guards]`.
     pub guards: Guards,
+    /// `[gps_glitch]`. Left out of the serialised form while it is the
+    /// default (configs and study specs written before it read the same).
+    #[serde(skip_serializing_if = "is_default")]
+    pub gps_glitch: GpsGlitch,
+    /// `[imu_gap]` (serialised only when not the default, as `gps_glitch`).
+    #[serde(skip_serializing_if = "is_default")]
+    pub imu_gap: ImuGap,
     /// `[particle]`: the particle filters' parameters
     /// ([`ParticleConfig`], its module docs list the keys). Left out of the
     /// serialised form while it is the default, so configs and study specs
     /// written before it existed read the same.
     #[serde(skip_serializing_if = "ParticleConfig::is_default")]
     pub particle: ParticleConfig,
+}
+
+fn is_default<T: Default + PartialEq>(x: &T) -> bool {
+    *x == T::default()
 }
 
 fn check(name: &str, x: f64, ok: bool, expected: &str) -> Result<()> {
@@ -373,6 +494,36 @@ impl FilterConfig {
             ("gates.reset_after_s", g.reset_after_s),
         ] {
             check(n, x, x >= 0.0, ">= 0 (0 disables)")?;
+        }
+        let gl = &self.gps_glitch;
+        check(
+            "gps_glitch.cluster",
+            gl.cluster,
+            gl.cluster > 0.0,
+            "> 0 (sigmas)",
+        )?;
+        check(
+            "gps_glitch.revert_s",
+            gl.revert_s,
+            gl.revert_s >= 0.0,
+            ">= 0 (0 disables)",
+        )?;
+        if gl.min_fixes == 0 {
+            return Err(Error::param("gps_glitch.min_fixes", "got 0; expected >= 1"));
+        }
+        let ig = &self.imu_gap;
+        check("imu_gap.max_s", ig.max_s, ig.max_s > 0.0, "> 0 (s)")?;
+        check(
+            "imu_gap.min_periods",
+            ig.min_periods,
+            ig.min_periods >= 1.0,
+            ">= 1",
+        )?;
+        for (n, x) in [
+            ("imu_gap.accel_sigma", ig.accel_sigma),
+            ("imu_gap.gyro_sigma", ig.gyro_sigma),
+        ] {
+            check(n, x, x >= 0.0, ">= 0")?;
         }
         let u = &self.ukf;
         check(

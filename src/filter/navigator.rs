@@ -186,7 +186,10 @@ fn predict_to(
             None => return Ok(()), // no IMU yet: nothing to predict with
         }
     }
-    filter.predict_batch(&steps)
+    match (prev, next) {
+        (Some(a), Some(b)) => filter.predict_across(&steps, a.t, b.t),
+        _ => filter.predict_batch(&steps),
+    }
 }
 
 impl Navigator {

@@ -26,6 +26,8 @@ pub struct SensorSetup {
     pub psd_accel: f64,
     /// Gyro noise spectral density ((rad/s)^2 s).
     pub psd_gyro: f64,
+    /// `[imu] rate_hz` (Hz), the nominal rate an IMU gap is judged by.
+    pub imu_rate_hz: f64,
     /// `[compass]`, if the log has it.
     pub compass: Option<CompassMeta>,
     /// DVL geometry and per-beam sigma (m/s).
@@ -95,6 +97,7 @@ impl SensorSetup {
             b_ned,
             psd_accel: sa * sa / rate,
             psd_gyro: sg * sg / rate,
+            imu_rate_hz: rate,
             compass: meta.compass,
             dvl,
             sigma_pr,
@@ -102,6 +105,30 @@ impl SensorSetup {
             sigma_depth,
             cfg: *cfg,
         })
+    }
+}
+
+impl SensorSetup {
+    /// Raise the IMU noise densities for the prediction steps between the
+    /// IMU samples at `from` and `to` (s) by [`crate::filter::config::ImuGap::extra_psd`]
+    /// (unchanged for an ordinary interval; an error for a gap over
+    /// `[imu_gap] max_s`). Returns the densities [`SensorSetup::end_gap`]
+    /// puts back and whether the interval is a gap.
+    pub fn begin_gap(&mut self, from: f64, to: f64) -> Result<((f64, f64), bool)> {
+        let saved = (self.psd_accel, self.psd_gyro);
+        let (qa, qg) = self.cfg.imu_gap.extra_psd(from, to, self.imu_rate_hz)?;
+        let gap = qa > 0.0 || qg > 0.0;
+        if gap {
+            self.psd_accel += qa;
+            self.psd_gyro += qg;
+        }
+        Ok((saved, gap))
+    }
+
+    /// Put back the densities [`SensorSetup::begin_gap`] returned.
+    pub fn end_gap(&mut self, saved: (f64, f64)) {
+        self.psd_accel = saved.0;
+        self.psd_gyro = saved.1;
     }
 }
 

@@ -9,6 +9,7 @@ use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
 use super::chi2::gate_threshold;
+use super::glitch::{FixTest, GlitchState, Verdict};
 use super::meas::{CompassObs, DepthObs, DvlObs, FixObs, NavObs, PseudorangeDiffObs};
 use super::nav_model::{ImuInput, NavVec, IP};
 use crate::attitude::{quat_from_euler, Quat};
@@ -87,8 +88,24 @@ pub struct Book {
     pub t: f64,
     /// Counters.
     pub stats: FilterStats,
-    /// Per sensor name: time of the first of the current run of rejections.
+    /// Per sensor name: time of the first of the current run of rejections
+    /// (compass, DVL, depth; GPS runs are in `glitch`).
     pub rejected_since: BTreeMap<String, f64>,
+    /// The GPS glitch tracker ([`super::glitch`]).
+    #[serde(default, skip_serializing_if = "is_clear")]
+    pub glitch: GlitchState,
+}
+
+fn is_clear(g: &GlitchState) -> bool {
+    *g == GlitchState::default()
+}
+
+/// Say in the stats that the IMU is missing between `from` and `to` (s).
+pub fn note_gap(book: &mut Book, from: f64, to: f64) {
+    book.stats.note(format!(
+        "IMU gap of {:.3} s (t = {from} .. {to}): propagated with [imu_gap]'s extra process noise",
+        to - from
+    ));
 }
 
 /// A sub-state reset from one measurement (after a run of rejections): the
@@ -125,6 +142,8 @@ pub trait KalmanCore {
     fn book(&mut self) -> &mut Book;
     /// The current `[v_body, p_ned, q]`.
     fn nav_state(&self) -> NavVec;
+    /// The covariance of the NED position (m^2).
+    fn position_covariance(&self) -> Matrix3<f64>;
     /// Apply a measurement model, gated on `NIS <= threshold`.
     fn apply_obs<const M: usize, O: NavObs<M>>(&mut self, o: &O, threshold: f64) -> Applied;
     /// Reset a sub-state (see [`StateReset`]).
@@ -351,8 +370,8 @@ pub fn update<K: KalmanCore>(k: &mut K, m: &Measurement<'_>) -> Result<UpdateOut
 }
 
 /// Track runs of rejections per sensor; after `[gates] reset_after_s`
-/// (`gps_reset_after_s` for GPS) reset the sensor's sub-state from the
-/// measurement.
+/// reset the sensor's sub-state from the measurement. GPS fixes and epochs
+/// go through the glitch tracker instead ([`gps_glitch`]).
 fn rejection_reset<K: KalmanCore>(
     k: &mut K,
     m: &Measurement<'_>,
@@ -360,6 +379,9 @@ fn rejection_reset<K: KalmanCore>(
     t: f64,
 ) -> UpdateOutcome {
     let sensor = m.sensor();
+    if matches!(sensor, SensorKind::GpsFix | SensorKind::Pseudorange) {
+        return gps_glitch(k, m, outcome, t);
+    }
     let key = sensor.name();
     let after = k.setup().cfg.gates.reset_after(sensor);
     match outcome {
@@ -383,6 +405,62 @@ fn rejection_reset<K: KalmanCore>(
                 }
             }
             outcome
+        }
+        other => other,
+    }
+}
+
+/// The GPS glitch logic ([`super::glitch`]): an accepted fix ends the run of
+/// rejections; a rejected one (as a position: the fix, or an epoch's
+/// least-squares fix) joins or restarts the run, and the position is reset
+/// onto it when the run has lasted `gps_reset_after_s` or when the fixes
+/// agree with the track before the latest reset (an undo).
+fn gps_glitch<K: KalmanCore>(
+    k: &mut K,
+    m: &Measurement<'_>,
+    outcome: UpdateOutcome,
+    t: f64,
+) -> UpdateOutcome {
+    let sensor = m.sensor();
+    match outcome {
+        UpdateOutcome::Accepted { .. } => {
+            k.book().glitch.accepted();
+            outcome
+        }
+        UpdateOutcome::Rejected { .. } => {
+            let prior = k.nav_state().fixed_rows::<3>(IP).into_owned();
+            let Some(r @ StateReset::Position(p_fix, r_fix)) = reset_from(k.setup(), m, &prior)
+            else {
+                return outcome;
+            };
+            let fix = FixTest {
+                d: p_fix - prior,
+                r: r_fix,
+                s: k.position_covariance() + r_fix,
+            };
+            let cfg = k.setup().cfg;
+            let after = cfg.gates.reset_after(sensor);
+            let gate = gate_threshold(cfg.gates.sigmas(sensor), 3);
+            let verdict = k
+                .book()
+                .glitch
+                .rejected(t, &fix, &cfg.gps_glitch, after, gate);
+            if verdict == Verdict::Reject {
+                return outcome;
+            }
+            k.reset(&r);
+            let b = k.book();
+            if verdict == Verdict::Reset {
+                b.glitch.record_reset(t, fix.d, &cfg.gps_glitch);
+                b.stats.note(format!(
+                    "{sensor}: fixes rejected for {after} s agree with each other: position reset onto them at t = {t}"
+                ));
+            } else {
+                b.stats.note(format!(
+                    "{sensor}: fixes agree with the track before the latest reset: reset undone at t = {t}"
+                ));
+            }
+            UpdateOutcome::Reset { sensor }
         }
         other => other,
     }

@@ -6,10 +6,10 @@
 //! ([`super::linalg::kalman_update`]); the quaternion is normalised (14)
 //! after each step with its covariance mapped ([`super::ten_state`]).
 
-use super::common::{imu_input, update, Applied, Book, KalmanCore, NavSetup, StateReset};
+use super::common::{imu_input, note_gap, update, Applied, Book, KalmanCore, NavSetup, StateReset};
 use super::linalg::{kalman_update, predict_covariance, Gated};
 use super::meas::NavObs;
-use super::nav_model::{discretize, jacobian, process_noise, step, NavVec};
+use super::nav_model::{discretize, jacobian, process_noise, step, NavVec, IP};
 use super::ten_state::TenState;
 use crate::filter::api::{Estimate, Filter, FilterStats, Measurement, Snapshot, UpdateOutcome};
 use crate::filter::config::FilterConfig;
@@ -52,6 +52,9 @@ impl KalmanCore for Ekf {
     }
     fn book(&mut self) -> &mut Book {
         &mut self.s.book
+    }
+    fn position_covariance(&self) -> nalgebra::Matrix3<f64> {
+        self.s.p.fixed_view::<3, 3>(IP, IP).into_owned()
     }
     fn nav_state(&self) -> NavVec {
         self.s.x
@@ -105,6 +108,16 @@ impl Filter for Ekf {
         self.s.book.t += dt;
         self.s.book.stats.predictions += 1;
         Ok(())
+    }
+
+    fn predict_across(&mut self, imu: &[(ImuRow, f64)], from: f64, to: f64) -> Result<()> {
+        let (saved, gap) = self.setup.sensors.begin_gap(from, to)?;
+        if gap {
+            note_gap(&mut self.s.book, from, to);
+        }
+        let r = self.predict_batch(imu);
+        self.setup.sensors.end_gap(saved);
+        r
     }
 
     fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {

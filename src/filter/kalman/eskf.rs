@@ -24,7 +24,7 @@
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::common::{imu_input, update, Applied, Book, KalmanCore, NavSetup, StateReset};
+use super::common::{imu_input, note_gap, update, Applied, Book, KalmanCore, NavSetup, StateReset};
 use super::linalg::{
     ensure_positive_definite, kalman_update, predict_covariance, reset_block, Gated,
 };
@@ -237,6 +237,9 @@ impl KalmanCore for Eskf {
     fn book(&mut self) -> &mut Book {
         &mut self.s.book
     }
+    fn position_covariance(&self) -> nalgebra::Matrix3<f64> {
+        self.s.p.fixed_view::<3, 3>(EP, EP).into_owned()
+    }
     fn nav_state(&self) -> NavVec {
         self.s.x
     }
@@ -314,6 +317,16 @@ impl Filter for Eskf {
         self.s.book.t += dt;
         self.s.book.stats.predictions += 1;
         Ok(())
+    }
+
+    fn predict_across(&mut self, imu: &[(ImuRow, f64)], from: f64, to: f64) -> Result<()> {
+        let (saved, gap) = self.setup.sensors.begin_gap(from, to)?;
+        if gap {
+            note_gap(&mut self.s.book, from, to);
+        }
+        let r = self.predict_batch(imu);
+        self.setup.sensors.end_gap(saved);
+        r
     }
 
     fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {

@@ -8,7 +8,8 @@
 //! | [`chi2`] | chi-square CDF and quantile; gates in sigmas |
 //! | [`nav_model`] | the 10-state process model, its Jacobian and noise, the quaternion's covariance |
 //! | [`meas`] | per-sensor measurement models and Jacobians (h(x) from [`crate::sensors`]) |
-//! | [`common`] | setup from mission.toml, measurement dispatch, glitch reset |
+//! | [`common`] | setup from mission.toml, measurement dispatch, rejection resets |
+//! | [`glitch`] | the GPS glitch tracker (runs of agreeing fixes, undo), shared with the particle filters |
 //! | [`ten_state`] | the state the EKF and UKF share |
 //! | [`ekf`], [`ukf`], [`eskf`] | the filters |
 
@@ -16,6 +17,7 @@ pub mod chi2;
 pub mod common;
 pub mod ekf;
 pub mod eskf;
+pub mod glitch;
 pub mod linalg;
 pub mod meas;
 pub mod nav_model;

@@ -7,10 +7,10 @@
 //! Sigma points are redrawn from the current mean and covariance for each
 //! update, so measurements may arrive between IMU steps.
 
-use super::common::{imu_input, update, Applied, Book, KalmanCore, NavSetup, StateReset};
+use super::common::{imu_input, note_gap, update, Applied, Book, KalmanCore, NavSetup, StateReset};
 use super::linalg::{ensure_positive_definite, Gated};
 use super::meas::NavObs;
-use super::nav_model::{process_noise, step, NavVec, NX};
+use super::nav_model::{process_noise, step, NavVec, IP, NX};
 use super::ten_state::{variance_floor, TenState};
 use super::ut::{ukf_predict, ukf_update, SigmaWeights};
 use crate::filter::api::{Estimate, Filter, FilterStats, Measurement, Snapshot, UpdateOutcome};
@@ -71,6 +71,9 @@ impl KalmanCore for Ukf {
     }
     fn book(&mut self) -> &mut Book {
         &mut self.s.book
+    }
+    fn position_covariance(&self) -> nalgebra::Matrix3<f64> {
+        self.s.p.fixed_view::<3, 3>(IP, IP).into_owned()
     }
     fn nav_state(&self) -> NavVec {
         self.s.x
@@ -137,6 +140,16 @@ impl Filter for Ukf {
         self.s.book.t += dt;
         self.s.book.stats.predictions += 1;
         Ok(())
+    }
+
+    fn predict_across(&mut self, imu: &[(ImuRow, f64)], from: f64, to: f64) -> Result<()> {
+        let (saved, gap) = self.setup.sensors.begin_gap(from, to)?;
+        if gap {
+            note_gap(&mut self.s.book, from, to);
+        }
+        let r = self.predict_batch(imu);
+        self.setup.sensors.end_gap(saved);
+        r
     }
 
     fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {

@@ -33,6 +33,7 @@ use crate::backend::cpu::RngKey;
 use crate::filter::api::{Estimate, FilterStats};
 use crate::filter::config::FilterConfig;
 use crate::filter::init::InitialState;
+use crate::filter::kalman::glitch::GlitchState;
 use crate::log::{ImuRow, MissionMeta};
 use crate::{Error, Result};
 
@@ -108,6 +109,8 @@ pub struct ParticleCore {
     /// Rao-Blackwellised filter: per sensor name, the time of the first of
     /// the current run of gated rejections.
     pub rejected_since: std::collections::BTreeMap<String, f64>,
+    /// The GPS glitch tracker ([`super::gps_gate`]).
+    pub glitch: GlitchState,
 }
 
 /// The error-space covariance (`n_err x n_err`, row-major, over `[dv, dp,
@@ -195,6 +198,13 @@ pub struct CoreState {
     /// Rao-Blackwellised filter: the gate's runs of rejections.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     rejected_since: std::collections::BTreeMap<String, f64>,
+    /// The GPS glitch tracker.
+    #[serde(default, skip_serializing_if = "is_clear")]
+    glitch: GlitchState,
+}
+
+fn is_clear(g: &GlitchState) -> bool {
+    *g == GlitchState::default()
 }
 
 fn bits(v: &[f32]) -> Vec<u32> {
@@ -255,6 +265,7 @@ impl ParticleCore {
             ancestors: vec![0; n],
             kf,
             rejected_since: Default::default(),
+            glitch: GlitchState::default(),
         };
         core.set_anchor();
         Ok(core)
@@ -530,6 +541,7 @@ impl ParticleCore {
             shifts: shifts.iter().map(|d| d.map(f32::to_bits)).collect(),
             kf: self.kf.as_ref().map(|(k, _)| k.to_bits()),
             rejected_since: self.rejected_since.clone(),
+            glitch: self.glitch.clone(),
         }
     }
 
@@ -575,6 +587,7 @@ impl ParticleCore {
         };
         self.pending = s.pending.iter().map(|b| bytemuck::cast(*b)).collect();
         self.rejected_since = s.rejected_since.clone();
+        self.glitch = s.glitch.clone();
         self.kf = match (&s.kf, self.kind) {
             (Some(bits), ParticleKind::Rbpf) => {
                 let n = self.p.len();

@@ -3,11 +3,14 @@
 //! ([`super::bootstrap`], [`super::regularized`], [`super::mcl`],
 //! [`super::auxiliary`], [`super::mapr`]).
 //!
-//! Updates are never gated (a particle filter weighs an outlier rather than
-//! refusing it; a collapse is caught as a degeneracy event), so every
-//! applied update is `Accepted` with `nis: None`; the exception is the
+//! Updates other than GPS are not gated (a particle filter weighs an
+//! outlier rather than refusing it; a collapse is caught as a degeneracy
+//! event), so every applied update is `Accepted` with `nis: None`; GPS
+//! fixes and epochs go through the glitch gate ([`super::gps_gate`]: a
+//! fix no part of the cloud explains is rejected, and the positions are
+//! reset only onto a run of fixes that agree with each other). The
 //! Rao-Blackwellised filter, whose particles' Kalman filters would take an
-//! outlier into their means: it gates the measurements of its linear part
+//! outlier into their means, gates every measurement of its linear part
 //! ([`super::rbpf::gate`]). Between updates the
 //! population is propagated one IMU batch per call ([`Filter::predict_batch`]
 //! is one kernel call).
@@ -24,7 +27,7 @@
 
 use super::config::{ParticleConfig, ParticleKind};
 use super::core::{CoreState, ParticleCore, ParticleStats};
-use super::{auxiliary, bootstrap, mapr, mcl, rbpf, regularized};
+use super::{auxiliary, bootstrap, gps_gate, mapr, mcl, rbpf, regularized};
 use std::sync::Mutex;
 
 use crate::backend::cpu::reduce::position_mean;
@@ -155,6 +158,10 @@ impl ParticleFilter {
             if let Some(outcome) = rbpf::gate(core, &inp, sensor, pin.as_ref()) {
                 return Ok(outcome);
             }
+        } else if gps_gate::is_gps(sensor) {
+            if let Some(outcome) = gps_gate::gate(core, sensor, pin.as_ref()) {
+                return Ok(outcome);
+            }
         }
         let base = core.begin_update();
         let staged = match core.kind {
@@ -207,6 +214,20 @@ impl Filter for ParticleFilter {
     fn predict_batch(&mut self, imu: &[(ImuRow, f64)]) -> Result<()> {
         self.settle();
         self.core.predict_batch(imu)
+    }
+
+    fn predict_across(&mut self, imu: &[(ImuRow, f64)], from: f64, to: f64) -> Result<()> {
+        self.settle();
+        let (saved, gap) = self.core.setup.begin_gap(from, to)?;
+        if gap {
+            self.core.stats.note(format!(
+                "IMU gap of {:.3} s (t = {from} .. {to}): propagated with [imu_gap]'s extra process noise",
+                to - from
+            ));
+        }
+        let r = self.core.predict_batch(imu);
+        self.core.setup.end_gap(saved);
+        r
     }
 
     fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {

@@ -227,9 +227,11 @@ fn dim(obs: &RbpfObs) -> usize {
 /// particle that explains it best has a NIS above `[gates]`'s chi-square
 /// threshold for the sensor (an outlier for every hypothesis; each
 /// particle's Kalman filter would otherwise take it), `None` to apply it.
-/// After a run of rejections of `[gates] reset_after_s` (`gps_reset_after_s`
-/// for GPS) the measured sub-state of every particle's Kalman filter is
-/// reset from the measurement instead (`pin`: the position of a fix or an
+/// GPS rejections go to the glitch logic ([`super::gps_gate::rbpf_rejected`]:
+/// a reset only onto a run of fixes that agree with each other, undone by
+/// fixes that agree with the track before it). After a run of rejections of
+/// `[gates] reset_after_s` the measured sub-state of every particle's Kalman
+/// filter is reset from the measurement instead (`pin`: the position of a fix or an
 /// epoch's least-squares fix, the velocity inverted from the DVL beams), as
 /// the Kalman filters' glitch reset does; a depth run opens the gate.
 pub fn gate(
@@ -248,7 +250,15 @@ pub fn gate(
     let key = sensor.name();
     if nis <= threshold {
         core.rejected_since.remove(key);
+        if super::gps_gate::is_gps(sensor) {
+            core.glitch.accepted();
+        }
         return None;
+    }
+    if super::gps_gate::is_gps(sensor) {
+        return Some(super::gps_gate::rbpf_rejected(
+            core, sensor, pin, nis, threshold,
+        ));
     }
     let t = core.t;
     let since = *core.rejected_since.entry(key.to_string()).or_insert(t);
@@ -280,7 +290,7 @@ pub fn gate(
 /// Reset the pinned sub-state (position or velocity) of every particle's
 /// Kalman filter: its mean to the measurement's, its covariance block to the
 /// measurement's, its correlations with the rest dropped.
-fn reset_from(core: &mut ParticleCore, pin: &Pinned) {
+pub fn reset_from(core: &mut ParticleCore, pin: &Pinned) {
     let (off, mean, cov) = match *pin {
         Pinned::Position { mean, sigma } => {
             let c = [0, 1, 2]

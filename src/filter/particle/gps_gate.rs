@@ -1,0 +1,179 @@
+//! The particle filters' GPS gate and glitch logic: the Kalman filters'
+//! ([`crate::filter::kalman::glitch`]) on the population's moments.
+//!
+//! A GPS fix (or an epoch's least-squares fix) is the position it pins,
+//! `z` with `R = diag(sigma^2)`; the population's weighted position mean
+//! `m` and covariance `C` (plus, for the Rao-Blackwellised filter, the
+//! weighted mean of its Kalman position covariances) stand for the filter's
+//! position. The fix is rejected when `NIS = d^T (C + R)^-1 d`, `d = z - m`,
+//! exceeds `[gates]`'s chi-square threshold (the bootstrap-type filters; the
+//! Rao-Blackwellised filter keeps its own test, [`super::rbpf::gate`]); a
+//! rejected fix is never weighed nor drawn from (MCL, MAPR), so a glitch
+//! cannot pull the cloud nor inject particles at the jump. A run of
+//! rejected fixes that agree with each other over `gps_reset_after_s`
+//! resets the positions onto the fixes (every particle's position drawn
+//! from the fix; the Rao-Blackwellised filter's Kalman means and position
+//! covariances set to the fix's), and fixes that agree with the track before
+//! a reset undo it, as in the Kalman filters.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::config::ParticleKind;
+use super::core::ParticleCore;
+use crate::backend::cpu::inject::{inject, Pinned};
+use crate::backend::cpu::kf::{sym, LP};
+use crate::backend::cpu::store::IP;
+use crate::filter::api::{SensorKind, UpdateOutcome};
+use crate::filter::kalman::chi2::gate_threshold;
+use crate::filter::kalman::glitch::{mahalanobis2, FixTest, Verdict};
+
+/// True for the sensors the glitch logic watches.
+pub fn is_gps(sensor: SensorKind) -> bool {
+    matches!(sensor, SensorKind::GpsFix | SensorKind::Pseudorange)
+}
+
+/// The weighted mean and covariance (f64) of the particles' position
+/// offsets from `p_ref` (m, NED), the Rao-Blackwellised filter's mean
+/// Kalman position covariance added.
+pub fn position_moments(core: &ParticleCore) -> (Vector3<f64>, Matrix3<f64>) {
+    let rows = [0, 1, 2].map(|c| core.p.comp(IP + c));
+    let mut m = Vector3::zeros();
+    for (i, &w) in core.w.iter().enumerate() {
+        for c in 0..3 {
+            m[c] += f64::from(w) * f64::from(rows[c][i]);
+        }
+    }
+    let mut cov = Matrix3::zeros();
+    for (i, &w) in core.w.iter().enumerate() {
+        let e = Vector3::from([0, 1, 2].map(|c| f64::from(rows[c][i]) - m[c]));
+        cov += e * e.transpose() * f64::from(w);
+    }
+    if let Some((kf, _)) = &core.kf {
+        let mean = kf.weighted_mean(&core.w);
+        for a in 0..3 {
+            for b in 0..3 {
+                cov[(a, b)] += f64::from(mean[sym(LP + a, LP + b)]);
+            }
+        }
+    }
+    (m, cov)
+}
+
+/// The fix a pinned position stands for, against the population.
+fn fix_test(core: &ParticleCore, mean: &[f32; 3], sigma: &[f32; 3]) -> FixTest {
+    let (m, c) = position_moments(core);
+    let z = Vector3::from(mean.map(f64::from));
+    let r = Matrix3::from_diagonal(&Vector3::from(sigma.map(|s| f64::from(s) * f64::from(s))));
+    FixTest {
+        d: z - m,
+        r,
+        s: c + r,
+    }
+}
+
+/// The gate of a GPS measurement for the bootstrap-type filters: `None` to
+/// weigh it, otherwise its outcome (rejected, or a reset). A measurement
+/// that pins no position (an epoch of fewer than 4 satellites) is weighed.
+pub fn gate(
+    core: &mut ParticleCore,
+    sensor: SensorKind,
+    pin: Option<&Pinned>,
+) -> Option<UpdateOutcome> {
+    let Some(Pinned::Position { mean, sigma }) = pin else {
+        return None;
+    };
+    let threshold = gate_threshold(core.setup.cfg.gates.sigmas(sensor), 3);
+    if !threshold.is_finite() {
+        return None;
+    }
+    let fix = fix_test(core, mean, sigma);
+    let nis = mahalanobis2(&fix.d, &fix.s);
+    if nis <= threshold {
+        core.glitch.accepted();
+        return None;
+    }
+    Some(rejected(core, sensor, pin?, &fix, nis, threshold))
+}
+
+/// A GPS measurement the Rao-Blackwellised filter's gate rejected: the
+/// glitch logic's outcome (`None`: no position pinned, leave it rejected).
+pub fn rbpf_rejected(
+    core: &mut ParticleCore,
+    sensor: SensorKind,
+    pin: Option<&Pinned>,
+    nis: f64,
+    threshold: f64,
+) -> UpdateOutcome {
+    match pin {
+        Some(p @ Pinned::Position { mean, sigma }) => {
+            let fix = fix_test(core, mean, sigma);
+            rejected(core, sensor, p, &fix, nis, threshold)
+        }
+        _ => UpdateOutcome::Rejected {
+            sensor,
+            nis,
+            threshold,
+        },
+    }
+}
+
+fn rejected(
+    core: &mut ParticleCore,
+    sensor: SensorKind,
+    pin: &Pinned,
+    fix: &FixTest,
+    nis: f64,
+    threshold: f64,
+) -> UpdateOutcome {
+    let cfg = core.setup.cfg;
+    let t = core.t;
+    let after = cfg.gates.reset_after(sensor);
+    let gate3 = gate_threshold(cfg.gates.sigmas(sensor), 3);
+    let verdict = core.glitch.rejected(t, fix, &cfg.gps_glitch, after, gate3);
+    match verdict {
+        Verdict::Reject => {
+            core.stats.note(format!(
+                "{}: {sensor} at t = {t} rejected (NIS {nis:.3e} > {threshold:.1})",
+                core.kind
+            ));
+            UpdateOutcome::Rejected {
+                sensor,
+                nis,
+                threshold,
+            }
+        }
+        Verdict::Reset | Verdict::Undo => {
+            reset_positions(core, pin);
+            if verdict == Verdict::Reset {
+                core.glitch.record_reset(t, fix.d, &cfg.gps_glitch);
+            }
+            core.stats.note(format!(
+                "{}: {sensor} at t = {t}: {}",
+                core.kind,
+                if verdict == Verdict::Reset {
+                    "fixes rejected over the reset window agree with each other: positions reset onto them"
+                } else {
+                    "fixes agree with the track before the latest reset: reset undone"
+                }
+            ));
+            UpdateOutcome::Reset { sensor }
+        }
+    }
+}
+
+/// Reset every particle's position onto the pinned one: drawn from it (the
+/// inject stage on every slot, one step of an update block) or, for the
+/// Rao-Blackwellised filter, its Kalman means and covariances set to it.
+fn reset_positions(core: &mut ParticleCore, pin: &Pinned) {
+    if core.kind == ParticleKind::Rbpf {
+        super::rbpf::reset_from(core, pin);
+        return;
+    }
+    let base = core.begin_update();
+    let k = core.next_step();
+    let mask = vec![1u8; core.n()];
+    inject(&mut core.p, &mask, pin, &core.key, k);
+    core.pstats.injected += core.n() as u64;
+    core.end_update(base);
+    core.set_anchor();
+}
