@@ -29,6 +29,7 @@
 //! depth = 5.0
 //! gps_reset_after_s = 10.0 # reset position from GPS after this long rejected
 //! reset_after_s = 1.0      # same for compass (attitude), DVL (velocity), depth
+//! particle_depth = false   # gate and reset the depth in the bootstrap-type particle filters (CPU)
 //! [gps_glitch]            # when a run of rejected GPS fixes resets the position
 //! cluster = 5.0            # sigmas: a rejected fix joins the run if it agrees with its mean
 //! min_fixes = 5            # fixes a run (or an undo) needs
@@ -152,6 +153,17 @@ pub struct Gates {
     /// long (s), reset attitude, velocity or depth from it; 0 disables.
     /// Default 1.
     pub reset_after_s: f64,
+    /// Gate the depth in the bootstrap-type particle filters too (CPU
+    /// only; [`crate::filter::particle::depth_gate`]): a depth sample no
+    /// particle explains is rejected, and after `reset_after_s` of them
+    /// every particle's depth is drawn from it. Default false (the GPU
+    /// filters have no twin of it, and their results equal the CPU's).
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub particle_depth: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 impl Default for Gates {
@@ -164,6 +176,7 @@ impl Default for Gates {
             depth: 5.0,
             gps_reset_after_s: 10.0,
             reset_after_s: 1.0,
+            particle_depth: false,
         }
     }
 }

@@ -127,6 +127,22 @@ pub fn inject(p: &mut Particles, mask: &[u8], pin: &Pinned, key: &RngKey, step: 
     });
 }
 
+/// Draw every particle's depth (the down offset from `p_ref`, m) from a
+/// depth measurement, `z_rel + sigma n` with the third normal of `(i, step,
+/// streams::INJECT)`, the other components kept: the particle filters'
+/// reset after a run of depth rejections ([`crate::filter::particle::depth_gate`];
+/// CPU only, no shader twin).
+pub fn inject_depth(p: &mut Particles, z_rel: f32, sigma: f32, key: &RngKey, step: u32) {
+    for_each_item(p.chunks_mut(CHUNK), |mut c| {
+        for j in 0..c.len {
+            let i = c.start + j;
+            let mut s = c.load(j);
+            s[IP + 2] = z_rel + sigma * key.normals4(i as u32, step, streams::INJECT)[2];
+            c.store(j, &s);
+        }
+    });
+}
+
 /// The slots that take a measurement draw: `out[i] = 1` when `eligible[i]`
 /// (all when `None`) and the slot's uniform `(i, step, streams::SPLIT)` is
 /// below `fraction`. Returns the count selected.

@@ -8,7 +8,8 @@
 //! event), so every applied update is `Accepted` with `nis: None`; GPS
 //! fixes and epochs go through the glitch gate ([`super::gps_gate`]: a
 //! fix no part of the cloud explains is rejected, and the positions are
-//! reset only onto a run of fixes that agree with each other). The
+//! reset only onto a run of fixes that agree with each other), depth
+//! samples through the depth gate ([`super::depth_gate`]). The
 //! Rao-Blackwellised filter, whose particles' Kalman filters would take an
 //! outlier into their means, gates every measurement of its linear part
 //! ([`super::rbpf::gate`]). Between updates the
@@ -27,7 +28,7 @@
 
 use super::config::{ParticleConfig, ParticleKind};
 use super::core::{CoreState, ParticleCore, ParticleStats};
-use super::{auxiliary, bootstrap, gps_gate, mapr, mcl, rbpf, regularized};
+use super::{auxiliary, bootstrap, depth_gate, gps_gate, mapr, mcl, rbpf, regularized};
 use std::sync::Mutex;
 
 use crate::backend::cpu::reduce::position_mean;
@@ -162,6 +163,8 @@ impl ParticleFilter {
             if let Some(outcome) = gps_gate::gate(core, sensor, pin.as_ref()) {
                 return Ok(outcome);
             }
+        } else if let Some(outcome) = depth_gate::gate(core, &inp) {
+            return Ok(outcome);
         }
         let base = core.begin_update();
         let staged = match core.kind {

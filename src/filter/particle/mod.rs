@@ -10,6 +10,7 @@
 //! | [`config`] | [`ParticleConfig`], [`ParticleKind`] |
 //! | [`setup`] | sensor figures -> f32 kernel inputs, relative to `p_ref` |
 //! | [`core`] | the shared population, weights and stages |
+//! | [`depth_gate`] | the depth gate and reset of the bootstrap-type filters |
 //! | [`gps_gate`] | the GPS gate and glitch logic (runs of agreeing fixes, undo) |
 //! | [`bootstrap`], [`regularized`], [`mcl`], [`auxiliary`], [`mapr`] | each filter's step |
 //! | [`filter`] | [`ParticleFilter`], the [`Filter`] implementation |
@@ -22,6 +23,7 @@ pub mod auxiliary;
 pub mod bootstrap;
 pub mod config;
 pub mod core;
+pub mod depth_gate;
 pub mod filter;
 pub mod gps_gate;
 #[cfg(feature = "gpu")]
