@@ -450,7 +450,7 @@ fn gps_glitch<K: KalmanCore>(
             }
             k.reset(&r);
             let b = k.book();
-            if verdict == Verdict::Reset {
+            if matches!(verdict, Verdict::Reset(_)) {
                 b.glitch.record_reset(t, fix.d, &cfg.gps_glitch);
                 b.stats.note(format!(
                     "{sensor}: fixes rejected for {after} s agree with each other: position reset onto them at t = {t}"

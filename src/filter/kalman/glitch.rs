@@ -77,15 +77,16 @@ pub struct FixTest {
 }
 
 /// What the tracker says to do with a rejected fix.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Verdict {
     /// Leave it rejected.
     Reject,
-    /// Reset the position onto it (a run of agreeing fixes over the window).
-    Reset,
-    /// Reset onto it to undo the latest reset (the fixes agree with the
-    /// track before it).
-    Undo,
+    /// Reset the position onto it (a run of agreeing fixes over the
+    /// window), with the run's mean innovation (m NED).
+    Reset([f64; 3]),
+    /// Undo the latest reset (the fixes agree with the track before it),
+    /// with the shift that reset applied (m NED).
+    Undo([f64; 3]),
 }
 
 /// `x^T a^-1 x`, or infinity when `a` is singular.
@@ -124,9 +125,10 @@ impl GlitchState {
                 if mahalanobis2(&before, &fix.s) <= gate {
                     l.agree += 1;
                     if l.agree >= cfg.min_fixes {
+                        let shift = l.shift;
                         self.last_reset = None;
                         self.run = None;
-                        return Verdict::Undo;
+                        return Verdict::Undo(shift);
                     }
                 } else {
                     l.agree = 0;
@@ -161,7 +163,7 @@ impl GlitchState {
         self.run = Some(run);
         if reset_after > 0.0 && t - run.since >= reset_after && run.count >= cfg.min_fixes {
             self.run = None;
-            return Verdict::Reset;
+            return Verdict::Reset(run.mean);
         }
         Verdict::Reject
     }
@@ -202,7 +204,7 @@ mod tests {
             out.push(g.rejected(k as f64 * 0.1, &fix([200.0, 0.0, 0.0]), &cfg, 10.0, GATE));
         }
         assert!(out[..100].iter().all(|v| *v == Verdict::Reject));
-        assert_eq!(out[100], Verdict::Reset);
+        assert_eq!(out[100], Verdict::Reset([200.0, 0.0, 0.0]));
         // alternating 200 m and 100 m jumps: each fix restarts the run
         let mut g = GlitchState::default();
         for k in 0..300 {
@@ -229,7 +231,7 @@ mod tests {
             ));
         }
         assert!(v[..v.len() - 1].iter().all(|x| *x == Verdict::Reject));
-        assert_eq!(*v.last().unwrap(), Verdict::Undo);
+        assert_eq!(*v.last().unwrap(), Verdict::Undo([200.0, 0.0, 0.0]));
         assert_eq!(g, GlitchState::default());
         // fixes elsewhere do not undo it, and nothing does after revert_s
         let mut g = GlitchState::default();

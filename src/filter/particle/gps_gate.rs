@@ -11,16 +11,19 @@
 //! rejected fix is never weighed nor drawn from (MCL, MAPR), so a glitch
 //! cannot pull the cloud nor inject particles at the jump. A run of
 //! rejected fixes that agree with each other over `gps_reset_after_s`
-//! resets the positions onto the fixes (every particle's position drawn
-//! from the fix; the Rao-Blackwellised filter's Kalman means and position
-//! covariances set to the fix's), and fixes that agree with the track before
-//! a reset undo it, as in the Kalman filters.
+//! moves the cloud onto the fixes: the position reference `p_ref` (and so
+//! every particle, the Rao-Blackwellised filter's Kalman means with them)
+//! shifts by the run's mean innovation, the cloud's shape kept; fixes that
+//! agree with the track before a reset undo it, as in the Kalman filters,
+//! by the opposite shift, which gives back the cloud the filter had (an
+//! earlier version drew every position from the fix, and the bootstrap
+//! filter then dived with the fix's 2.5 m spread: 4.8 m off at resurfacing
+//! against 1.9 m without the glitch on one seed).
 
 use nalgebra::{Matrix3, Vector3};
 
-use super::config::ParticleKind;
 use super::core::ParticleCore;
-use crate::backend::cpu::inject::{inject, Pinned};
+use crate::backend::cpu::inject::Pinned;
 use crate::backend::cpu::kf::{sym, LP};
 use crate::backend::cpu::store::IP;
 use crate::filter::api::{SensorKind, UpdateOutcome};
@@ -92,7 +95,7 @@ pub fn gate(
         core.glitch.accepted();
         return None;
     }
-    Some(rejected(core, sensor, pin?, &fix, nis, threshold))
+    Some(rejected(core, sensor, &fix, nis, threshold))
 }
 
 /// A GPS measurement the Rao-Blackwellised filter's gate rejected: the
@@ -105,9 +108,9 @@ pub fn rbpf_rejected(
     threshold: f64,
 ) -> UpdateOutcome {
     match pin {
-        Some(p @ Pinned::Position { mean, sigma }) => {
+        Some(Pinned::Position { mean, sigma }) => {
             let fix = fix_test(core, mean, sigma);
-            rejected(core, sensor, p, &fix, nis, threshold)
+            rejected(core, sensor, &fix, nis, threshold)
         }
         _ => UpdateOutcome::Rejected {
             sensor,
@@ -120,7 +123,6 @@ pub fn rbpf_rejected(
 fn rejected(
     core: &mut ParticleCore,
     sensor: SensorKind,
-    pin: &Pinned,
     fix: &FixTest,
     nis: f64,
     threshold: f64,
@@ -142,38 +144,25 @@ fn rejected(
                 threshold,
             }
         }
-        Verdict::Reset | Verdict::Undo => {
-            reset_positions(core, pin);
-            if verdict == Verdict::Reset {
-                core.glitch.record_reset(t, fix.d, &cfg.gps_glitch);
-            }
+        Verdict::Reset(mean) => {
+            let shift = Vector3::from(mean);
+            core.p_ref += shift;
+            core.glitch.record_reset(t, shift, &cfg.gps_glitch);
             core.stats.note(format!(
-                "{}: {sensor} at t = {t}: {}",
+                "{}: {sensor} at t = {t}: fixes rejected over the reset window agree with each other: \
+                 the cloud moved onto them by {:.2} m",
                 core.kind,
-                if verdict == Verdict::Reset {
-                    "fixes rejected over the reset window agree with each other: positions reset onto them"
-                } else {
-                    "fixes agree with the track before the latest reset: reset undone"
-                }
+                shift.norm()
+            ));
+            UpdateOutcome::Reset { sensor }
+        }
+        Verdict::Undo(shift) => {
+            core.p_ref -= Vector3::from(shift);
+            core.stats.note(format!(
+                "{}: {sensor} at t = {t}: fixes agree with the track before the latest reset: reset undone",
+                core.kind
             ));
             UpdateOutcome::Reset { sensor }
         }
     }
-}
-
-/// Reset every particle's position onto the pinned one: drawn from it (the
-/// inject stage on every slot, one step of an update block) or, for the
-/// Rao-Blackwellised filter, its Kalman means and covariances set to it.
-fn reset_positions(core: &mut ParticleCore, pin: &Pinned) {
-    if core.kind == ParticleKind::Rbpf {
-        super::rbpf::reset_from(core, pin);
-        return;
-    }
-    let base = core.begin_update();
-    let k = core.next_step();
-    let mask = vec![1u8; core.n()];
-    inject(&mut core.p, &mask, pin, &core.key, k);
-    core.pstats.injected += core.n() as u64;
-    core.end_update(base);
-    core.set_anchor();
 }
