@@ -112,7 +112,7 @@ impl FilterArgs {
 /// options give the same filter.
 #[derive(Debug, Clone, PartialEq, clap::Args)]
 pub struct RunArgs {
-    /// ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary, mapr or rbpf.
+    /// ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary, mapr, rbpf, epf or upf (the EPF/UPF on the CPU only).
     #[arg(long)]
     pub filter: String,
     /// Particles (particle filters; default: the config's `[particle] particles`, 1000).
@@ -164,7 +164,7 @@ pub struct MontecarloArgs {
     /// Cases, comma-separated: 1 (ideal IMU), 2 (biased IMU).
     #[arg(long, value_delimiter = ',', default_value = "1,2")]
     pub cases: Vec<u32>,
-    /// Filters, comma-separated: ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary, mapr, rbpf.
+    /// Filters, comma-separated: ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary, mapr, rbpf, epf, upf.
     #[arg(long, value_delimiter = ',', default_value = "ekf,ukf,eskf")]
     pub filters: Vec<String>,
     /// Runs per case and filter (run indices 0..R; noise seed = base seed + index).

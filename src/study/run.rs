@@ -79,7 +79,7 @@ impl FromStr for BackendChoice {
 /// Everything `auvnav run` is told.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSpec {
-    /// Filter name: ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary, mapr, rbpf.
+    /// Filter name: ekf, ukf, eskf, bootstrap, regularized, mcl, auxiliary, mapr, rbpf, epf, upf.
     pub filter: String,
     /// Particles (particle filters).
     pub particles: usize,
@@ -120,7 +120,7 @@ impl Default for RunSpec {
 }
 
 /// The names `--filter` accepts.
-pub const FILTER_NAMES: [&str; 9] = [
+pub const FILTER_NAMES: [&str; 11] = [
     "ekf",
     "ukf",
     "eskf",
@@ -130,6 +130,8 @@ pub const FILTER_NAMES: [&str; 9] = [
     "auxiliary",
     "mapr",
     "rbpf",
+    "epf",
+    "upf",
 ];
 
 /// The initial state of a run.
@@ -182,6 +184,27 @@ pub fn build_filter(
             }
             Ok(BuiltFilter {
                 filter: kalman::build(name, init, meta, &cfg)?,
+                backend: "cpu".into(),
+                adapter: None,
+            })
+        }
+        name @ ("epf" | "upf") => {
+            if spec.backend == BackendChoice::Gpu {
+                return Err(Error::param(
+                    "backend",
+                    format!("{name} runs on the CPU only; use --backend cpu or auto"),
+                ));
+            }
+            if spec.particles < 2 {
+                return Err(Error::param("particles", "expected at least 2 particles"));
+            }
+            let mut pcfg = spec.particle;
+            pcfg.particles = spec.particles;
+            pcfg.resampling = spec.resampling;
+            Ok(BuiltFilter {
+                filter: crate::filter::particle::epf::build(
+                    name, &pcfg, &cfg, init, meta, spec.seed,
+                )?,
                 backend: "cpu".into(),
                 adapter: None,
             })

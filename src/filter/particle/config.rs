@@ -42,6 +42,10 @@
 //! progressive_ess = 0.5      # compass progressive correction below this N_eff / N
 //! progressive_stages = 6
 //! progressive_bandwidth = 0.5
+//! [epf]                      # the EPF and UPF (--filter epf | upf)
+//! draw_weight = 0.0          # particle mean <- m_post + a (draw - m_post)
+//! covariance_scale = 1.0     # particle covariance <- c P_post
+//! spread = 0.3               # Liu-West move after resampling and at the start
 //! ```
 
 use std::fmt;
@@ -221,6 +225,35 @@ impl Default for RbpfParams {
     }
 }
 
+/// The EPF's and UPF's parameters (`[particle.epf]`, both filters; see
+/// [`crate::filter::particle::epf`]; the UPF's sigma points are `[ukf]`'s).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EpfParams {
+    /// After an update a particle's mean is `m_post + draw_weight (x -
+    /// m_post)`, `x` its draw from `N(m_post, P_post)` (80). Default 0 (the
+    /// draw serves the weight only); 1 with `covariance_scale = 1` is van der
+    /// Merwe et al.'s particle.
+    pub draw_weight: f64,
+    /// After an update a particle's covariance is `covariance_scale P_post`.
+    /// Default 1.
+    pub covariance_scale: f64,
+    /// After a resampling (and for the initial population) each particle's
+    /// mean moves by `spread L eps` (`L L^T` its covariance) and its
+    /// covariance is scaled by `1 - spread^2`. Default 0.3.
+    pub spread: f64,
+}
+
+impl Default for EpfParams {
+    fn default() -> Self {
+        EpfParams {
+            draw_weight: 0.0,
+            covariance_scale: 1.0,
+            spread: 0.3,
+        }
+    }
+}
+
 fn zero_roughening() -> ErrorSigmas {
     ErrorSigmas::ZERO
 }
@@ -267,6 +300,8 @@ pub struct ParticleConfig {
     pub mapr: MaprParams,
     /// The Rao-Blackwellised filter.
     pub rbpf: RbpfParams,
+    /// The EPF and UPF.
+    pub epf: EpfParams,
     /// The filter's index in the Philox key ([`crate::rng::philox_key`]).
     /// Default 0.
     pub filter_index: u32,
@@ -290,6 +325,7 @@ impl Default for ParticleConfig {
             compass_injection: true,
             mapr: MaprParams::default(),
             rbpf: RbpfParams::default(),
+            epf: EpfParams::default(),
             filter_index: 0,
         }
     }
@@ -399,6 +435,25 @@ impl ParticleConfig {
                 "0 <= x < 1",
             )?;
         }
+        let e = &self.epf;
+        check(
+            "particle.epf.draw_weight",
+            e.draw_weight,
+            (0.0..=1.0).contains(&e.draw_weight),
+            "0 ..= 1",
+        )?;
+        check(
+            "particle.epf.covariance_scale",
+            e.covariance_scale,
+            e.covariance_scale > 0.0 && e.covariance_scale <= 1.0,
+            "0 < c <= 1",
+        )?;
+        check(
+            "particle.epf.spread",
+            e.spread,
+            (0.0..1.0).contains(&e.spread),
+            "0 <= spread < 1",
+        )?;
         if r.progressive_stages > 6 {
             return Err(Error::param(
                 "particle.rbpf.progressive_stages",

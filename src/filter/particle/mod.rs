@@ -12,15 +12,18 @@
 //! | [`core`] | the shared population, weights and stages |
 //! | [`bootstrap`], [`regularized`], [`mcl`], [`auxiliary`], [`mapr`] | each filter's step |
 //! | [`filter`] | [`ParticleFilter`], the [`Filter`] implementation |
+//! | [`epf`], [`upf`] | the EPF and UPF of 5.3.6 (80): a Kalman filter per particle as its proposal ([`epf::HybridFilter`], f64, CPU) |
 //!
 //! Build one with [`build_particle_filter`] (what `auvnav run --filter
-//! bootstrap|regularized|mcl|auxiliary|mapr` calls) or
-//! [`ParticleFilter::new`].
+//! bootstrap|regularized|mcl|auxiliary|mapr|rbpf` calls) or
+//! [`ParticleFilter::new`]; the EPF and UPF with [`epf::build`] (`--filter
+//! epf|upf`).
 
 pub mod auxiliary;
 pub mod bootstrap;
 pub mod config;
 pub mod core;
+pub mod epf;
 pub mod filter;
 #[cfg(feature = "gpu")]
 pub mod gpu;
@@ -29,9 +32,10 @@ pub mod mcl;
 pub mod rbpf;
 pub mod regularized;
 pub mod setup;
+pub mod upf;
 
 pub use config::{
-    ErrorSigmas, MaprParams, ParticleConfig, ParticleKind, RbpfParams, ResamplePolicy,
+    EpfParams, ErrorSigmas, MaprParams, ParticleConfig, ParticleKind, RbpfParams, ResamplePolicy,
 };
 pub use core::ParticleStats;
 pub use filter::ParticleFilter;
