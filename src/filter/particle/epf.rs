@@ -157,6 +157,8 @@ pub struct HybridState {
     pub step: u32,
     /// Particle counters.
     pub pstats: ParticleStats,
+    /// The Philox seed (a restored filter draws as the snapshot's did).
+    pub seed: u64,
 }
 
 /// The EPF or UPF (see the module docs). Build with [`HybridFilter::new`].
@@ -329,6 +331,7 @@ impl HybridFilter {
                 bank,
                 step: 0,
                 pstats: ParticleStats::default(),
+                seed,
             },
             scratch: ResampleScratch::default(),
             ancestors: vec![0; n],
@@ -622,6 +625,7 @@ impl Filter for HybridFilter {
             ));
         }
         self.ancestors = vec![0; n];
+        self.key.seed = s.seed;
         self.s = s;
         Ok(())
     }
