@@ -89,9 +89,9 @@ use super::config::{ParticleConfig, ResamplePolicy};
 use super::core::ParticleStats;
 use super::upf::{ukf_predict_particle, ukf_proposal, Proposal};
 use crate::backend::cpu::epf_bank::{ess, KalmanBank};
-use crate::backend::cpu::epf_step::{
-    cholesky_jitter, draw, log_normal_cov, log_weight, normals, Linearised,
-};
+pub use crate::backend::cpu::epf_kalman::ekf_proposal;
+use crate::backend::cpu::epf_kalman::{commit, ekf_predict, particle_noise};
+use crate::backend::cpu::epf_step::{cholesky_jitter, draw, log_normal_cov, log_weight, normals};
 use crate::backend::cpu::resample::{resample, ResampleParams, ResampleScratch};
 use crate::backend::cpu::RngKey;
 use crate::backend::streams;
@@ -101,14 +101,9 @@ use crate::filter::init::InitialState;
 use crate::filter::kalman::common::{
     imu_input, update, Applied, Book, KalmanCore, NavSetup, StateReset,
 };
-use crate::filter::kalman::linalg::{
-    ensure_positive_definite, kalman_update, predict_covariance, symmetrize, Gated,
-};
+use crate::filter::kalman::linalg::ensure_positive_definite;
 use crate::filter::kalman::meas::NavObs;
-use crate::filter::kalman::nav_model::{
-    discretize, jacobian, normalize_with_covariance, process_noise, split, step, ImuInput, NavMat,
-    NavVec, IP, IQ, IV, NX,
-};
+use crate::filter::kalman::nav_model::{split, NavVec, IP, IQ, IV, NX};
 use crate::filter::kalman::ten_state::{variance_floor, TenState};
 use crate::filter::kalman::ut::SigmaWeights;
 use crate::log::{ImuRow, MissionMeta};
@@ -172,91 +167,6 @@ pub struct HybridFilter {
     s: HybridState,
     scratch: ResampleScratch,
     ancestors: Vec<u32>,
-}
-
-/// Normalise the quaternion of `x` (14) and carry `p` through it, then the
-/// positive-definiteness guard; a non-finite `x` leaves `(old_x, old_p)`
-/// with `old_p` inflated. Returns the state and whether it had to recover.
-fn commit(
-    x: NavVec,
-    p: NavMat,
-    old: (&NavVec, &NavMat),
-    setup: &NavSetup,
-) -> (NavVec, NavMat, bool) {
-    let g = &setup.cfg.guards;
-    if !x.iter().all(|v| v.is_finite()) {
-        let mut p = *old.1;
-        for i in 0..NX {
-            p[(i, i)] *= g.recovery_inflation;
-        }
-        ensure_positive_definite(&mut p, &variance_floor(), 1.0);
-        return (*old.0, p, true);
-    }
-    let (mut x, mut p) = (x, p);
-    normalize_with_covariance(&mut x, &mut p, g.quat_radial_sigma);
-    let rec = ensure_positive_definite(&mut p, &variance_floor(), g.recovery_inflation);
-    if rec {
-        normalize_with_covariance(&mut x, &mut p, g.quat_radial_sigma);
-    }
-    (x, p, rec)
-}
-
-/// One particle's EKF prediction over `dt` (the [`crate::filter::kalman::Ekf`]'s).
-fn ekf_predict(
-    x: &NavVec,
-    p: &NavMat,
-    u: &ImuInput,
-    setup: &NavSetup,
-    dt: f64,
-) -> (NavVec, NavMat) {
-    let f = discretize(&jacobian(x, u, setup.g), dt);
-    let q = particle_noise(x, setup, dt);
-    (step(x, u, setup.g, dt), predict_covariance(p, &f, &q))
-}
-
-/// The process noise `Q` of a step at `x` (the Kalman filters').
-fn particle_noise(x: &NavVec, setup: &NavSetup, dt: f64) -> NavMat {
-    let pr = &setup.cfg.process;
-    process_noise(
-        x,
-        setup.psd_accel,
-        setup.psd_gyro,
-        pr.vel_random_walk,
-        pr.pos_random_walk,
-        dt,
-    )
-}
-
-/// One particle's EKF update (48)-(51) with `o`, ungated, and its
-/// linearisation; `None` when `S` is not positive definite.
-pub fn ekf_proposal<const M: usize, O: NavObs<M>>(
-    x: &NavVec,
-    p: &NavMat,
-    o: &O,
-) -> Option<Proposal<M>> {
-    let h = o.jacobian(x);
-    let z_hat = o.h(x);
-    let res_hat = o.residual(&o.z(), &z_hat);
-    let r = o.r();
-    match kalman_update(p, &h, &r, &res_hat, f64::INFINITY) {
-        Gated::Apply { dx, p: p_post, nis } => {
-            let mut s = h * p * h.transpose() + r;
-            symmetrize(&mut s);
-            Some(Proposal {
-                m_post: x + dx,
-                p_post,
-                nis,
-                lin: Linearised {
-                    z_hat,
-                    h,
-                    r_lin: r,
-                    s,
-                },
-                res_hat,
-            })
-        }
-        _ => None,
-    }
 }
 
 /// Ten standard normals of particle `i` at step `s` (streams `JITTER ..`).
