@@ -37,8 +37,9 @@
 //!   mixture, as the Rao-Blackwellised filter's particles are), and its
 //!   prior is its own prediction. With point particles the transition of
 //!   this model is nearly deterministic (no noise drives the position; over
-//!   a 0.2 s DVL interval the accelerometer noise gives the position a
-//!   spread of about 1e-5 m against the 0.1-2 m of the Kalman covariance),
+//!   an interval `T` between updates the accelerometer noise gives it a
+//!   spread `sqrt(psd T^3 / 3)`, 5e-5 m for 0.01 m/s^2 at 100 Hz and `T =
+//!   0.2 s`, against the 0.1-2 m of the Kalman covariance),
 //!   so any proposal wider than the prior collapses the weights, and one no
 //!   wider is the bootstrap's. For a linear `h` the weight is then the
 //!   innovation likelihood, and the EPF is exactly the Gaussian-sum filter,
@@ -48,8 +49,9 @@
 //!   particle to its draw and keep `P_post` (`draw_weight = 1`,
 //!   `covariance_scale = 1`, selectable), which adds `P_post` to the spread
 //!   of the particles at every update: a state no sensor measures (the
-//!   position under water, 15 updates a second) random-walks by its whole
-//!   Kalman sigma per update. Any `draw_weight = a > 0` with `c = 1 - a^2`
+//!   position under water, several updates a second) random-walks by its
+//!   whole Kalman sigma per update (measured: 7x the EKF's submerged error
+//!   on the quick mission, see README). Any `draw_weight = a > 0` with `c = 1 - a^2`
 //!   keeps the mixture's covariance but shrinks each particle's covariance
 //!   by `c` per update, turning the particles into points within seconds.
 //!   The draw then serves the weight: its correction term makes the weight
