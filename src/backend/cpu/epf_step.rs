@@ -91,10 +91,11 @@ pub struct Linearised<const N: usize, const M: usize> {
 }
 
 /// The log-weight increment of a draw `x` of the proposal (see the module
-/// docs): `log N(z; z_hat, S) + log N(z - h(x); R) - log N(z - z_hat - H (x
-/// - m); R_lin)`. `res_z(z)` is the residual `z - h(x)` at the draw and
-/// `res_hat` the residual `z - z_hat`. `None` when `S`, `R` or `R_lin` is
-/// not positive definite.
+/// docs): `log N(z; z_hat, S) + log N(z - h(x); R)` minus
+/// `log N(z - z_hat - H (x - m); R_lin)`. `res_x` is the residual `z - h(x)`
+/// at the draw, `res_hat` the residual `z - z_hat`, `x_minus_m` the draw
+/// less the prior mean. `None` when `S`, `R` or `R_lin` is not positive
+/// definite.
 pub fn log_weight<const N: usize, const M: usize>(
     lin: &Linearised<N, M>,
     res_hat: &SVector<f64, M>,
