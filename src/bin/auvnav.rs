@@ -7,12 +7,12 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use auvnav::bench::{parse_backends, parse_counts, run_grid, BenchOptions, TimingOptions};
-use auvnav::log::{read_estimates, MissionLog};
+use auvnav::log::{read_estimates, MissionLog, ReadOptions};
 use auvnav::study::cli::RunArgs;
 use auvnav::study::commands::{
     score_estimates, simulate_to_folder, write_run_folder, SimulatedLog,
 };
-use auvnav::study::run::run_log;
+use auvnav::study::run::{add_skipped_counts, missing_streams, run_log};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
@@ -62,6 +62,11 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Skip rows that are malformed or outside their instrument's range
+        /// (counted in summary.json's `counts`, said once on stderr) instead
+        /// of stopping at the first one.
+        #[arg(long)]
+        skip_bad_rows: bool,
     },
     /// Monte Carlo study: R runs per case and filter, resumable and shardable.
     Montecarlo(auvnav::study::cli::MontecarloArgs),
@@ -131,15 +136,42 @@ fn progress(show: bool, what: &str) -> ProgressBar {
     bar
 }
 
-fn cmd_run(log_dir: PathBuf, options: RunArgs, out: PathBuf, quiet: bool) -> Result<()> {
+fn cmd_run(
+    log_dir: PathBuf,
+    options: RunArgs,
+    out: PathBuf,
+    quiet: bool,
+    skip_bad_rows: bool,
+) -> Result<()> {
     let spec = options.to_spec()?;
-    let log = MissionLog::read(&log_dir)?;
+    let (log, report) = MissionLog::read_checked(&log_dir, &ReadOptions { skip_bad_rows })?;
+    if report.total_skipped() > 0 {
+        let first = report.streams.iter().find_map(|s| s.first_skipped.as_ref());
+        eprintln!(
+            "auvnav run: --skip-bad-rows: skipped {} bad row(s) of {} (the first: {})",
+            report.total_skipped(),
+            log_dir.display(),
+            first.map_or_else(String::new, |e| e.to_string())
+        );
+    }
+    let missing = missing_streams(&log);
+    if !missing.is_empty() && log.imu.as_ref().is_some_and(|r| !r.is_empty()) {
+        eprintln!(
+            "auvnav run: {} has no {}; running without {} (listed in summary.json's missing_streams)",
+            log_dir.display(),
+            missing.join(", "),
+            if missing.len() == 1 { "it" } else { "them" }
+        );
+    }
     let bar = progress(!quiet, &spec.filter);
-    let result = run_log(&log, &spec, |done, total| {
+    let mut result = run_log(&log, &spec, |done, total| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     })?;
     bar.finish_and_clear();
+    if skip_bad_rows {
+        add_skipped_counts(&mut result.summary, &report);
+    }
     write_run_folder(&out, &result)?;
     if !quiet {
         let s = &result.summary;
@@ -270,7 +302,8 @@ fn main() -> Result<()> {
             options,
             out,
             quiet,
-        } => cmd_run(log, options, out, quiet)?,
+            skip_bad_rows,
+        } => cmd_run(log, options, out, quiet, skip_bad_rows)?,
         Command::Score { log, estimate } => cmd_score(log, estimate)?,
         Command::Bench {
             filter,

@@ -7,6 +7,7 @@ use std::io::{self, Read};
 use std::path::{Path, PathBuf};
 
 use super::columns::{Column, Kind, Record, MAX_COLUMNS};
+use super::limits::StreamLimits;
 use super::number::f64_to_string;
 use crate::{Error, Result};
 
@@ -14,7 +15,8 @@ use crate::{Error, Result};
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ReadOptions {
     /// Skip a malformed row (bad number, non-finite value, wrong field count,
-    /// time going backwards) and count it, instead of failing. Errors in the
+    /// time going backwards; for a log read for navigation also a value out
+    /// of its instrument's range) and count it, instead of failing. Errors in the
     /// header or the file as a whole (missing column, empty file, I/O) still
     /// fail.
     pub skip_bad_rows: bool,
@@ -32,6 +34,9 @@ pub struct StreamReport {
     /// The first skipped row's error, naming its line and column.
     pub first_skipped: Option<Error>,
 }
+
+/// Appended to a plausibility error: how to go on past such rows.
+const SKIP_HINT: &str = " (`auvnav run --skip-bad-rows` skips and counts such rows)";
 
 /// Most characters of a bad field quoted back in an error message.
 const QUOTE_MAX: usize = 40;
@@ -126,6 +131,19 @@ pub fn read_csv_from<R: Record, Rd: Read>(
     path: &Path,
     opts: &ReadOptions,
 ) -> Result<(Vec<R>, StreamReport)> {
+    read_csv_limited(source, path, opts, None)
+}
+
+/// As [`read_csv_from`], each row also checked against `limits` (time
+/// window, value ranges, longest step of `t`): a row outside them is a bad
+/// row, an error naming its line and column or, with
+/// [`ReadOptions::skip_bad_rows`], skipped and counted.
+pub fn read_csv_limited<R: Record, Rd: Read>(
+    source: Rd,
+    path: &Path,
+    opts: &ReadOptions,
+    limits: Option<&StreamLimits>,
+) -> Result<(Vec<R>, StreamReport)> {
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(false)
         .flexible(true)
@@ -203,21 +221,40 @@ pub fn read_csv_from<R: Record, Rd: Read>(
     let mut values = [0.0f64; MAX_COLUMNS];
     let mut present = [false; MAX_COLUMNS];
     let mut last: Option<(f64, u64)> = None;
+    let col_names: Vec<&str> = cols.iter().map(|c| c.name).collect();
     while rdr
         .read_byte_record(&mut rec)
         .map_err(|e| csv_error(path, e))?
     {
         let line = rec.position().map(|p| p.line()).unwrap_or(0);
+        let t_col = index[0].unwrap_or(0) as u64 + 1;
         let row = parse_row(&rec, line, n_fields, cols, &index, &mut values, &mut present)
+            .and_then(|()| match limits {
+                Some(l) => l.check(&values[..cols.len()], &col_names).map_err(|(c, m)| {
+                    (index[c].unwrap_or(0) as u64 + 1, format!("{m}{SKIP_HINT}"))
+                }),
+                None => Ok(()),
+            })
             .and_then(|()| {
                 let t = values[0];
+                let gap = limits.and_then(|l| l.max_gap);
                 match last {
                     Some((t0, l0)) if t < t0 => Err((
-                        index[0].unwrap_or(0) as u64 + 1,
+                        t_col,
                         format!(
                             "time goes backwards: `t` = {} s on line {line} is before `t` = {} s on line {l0}; rows must be sorted by time",
                             f64_to_string(t),
                             f64_to_string(t0)
+                        ),
+                    )),
+                    Some((t0, l0)) if gap.is_some_and(|g| t - t0 > g) => Err((
+                        t_col,
+                        format!(
+                            "time jumps ahead: `t` = {} s on line {line} is {} s after `t` = {} s on line {l0}; consecutive samples of this stream may be at most {} s apart{SKIP_HINT}",
+                            f64_to_string(t),
+                            f64_to_string(t - t0),
+                            f64_to_string(t0),
+                            f64_to_string(gap.unwrap_or(0.0))
                         ),
                     )),
                     _ => Ok(t),

@@ -1,14 +1,17 @@
 //! The mission log folder as a whole (mission-log-format.md): `mission.toml`
 //! plus one CSV per stream the vehicle has, read, written and validated.
 
+use std::collections::BTreeMap;
+use std::fs::File;
 use std::io;
 use std::path::{Path, PathBuf};
 
 use super::columns::Record;
-use super::csv_read::{read_csv_if_present, ReadOptions, StreamReport};
+use super::csv_read::{read_csv_limited, ReadOptions, StreamReport};
 use super::csv_write::write_csv;
+use super::limits::{StreamLimits, MAX_IMU_GAP_S};
 use super::meta::MissionMeta;
-use super::meta_toml::{read_meta, write_meta};
+use super::meta_toml::{parse_meta, read_meta, write_meta};
 use super::number::f64_to_string;
 use super::records::{CompassRow, DepthRow, DvlRow, GpsFixRow, GpsRow, ImuRow, TruthRow};
 use crate::{Error, Result};
@@ -65,17 +68,103 @@ impl ReadReport {
     }
 }
 
-fn read_stream<R: Record>(
-    dir: &Path,
-    opts: &ReadOptions,
-    report: &mut ReadReport,
-) -> Result<Option<Vec<R>>> {
-    Ok(
-        read_csv_if_present::<R>(&dir.join(R::FILE), opts)?.map(|(rows, rep)| {
+/// Where a log's files come from: a folder, or files held in memory.
+#[derive(Clone, Copy)]
+enum Source<'a> {
+    Dir(&'a Path),
+    Memory(&'a Path, &'a BTreeMap<String, Vec<u8>>),
+}
+
+impl Source<'_> {
+    fn dir(&self) -> &Path {
+        match self {
+            Source::Dir(d) | Source::Memory(d, _) => d,
+        }
+    }
+
+    fn meta(&self) -> Result<MissionMeta> {
+        let path = self.dir().join(META_FILE);
+        match self {
+            Source::Dir(_) => read_meta(&path),
+            Source::Memory(_, files) => {
+                let bytes = files.get(META_FILE).ok_or_else(|| {
+                    Error::io(&path, io::Error::from(io::ErrorKind::NotFound))
+                })?;
+                let text = std::str::from_utf8(bytes).map_err(|e| {
+                    Error::io(&path, io::Error::new(io::ErrorKind::InvalidData, e))
+                })?;
+                parse_meta(text, &path)
+            }
+        }
+    }
+
+    fn read<R: Record>(
+        &self,
+        opts: &ReadOptions,
+        limits: Option<&StreamLimits>,
+        report: &mut ReadReport,
+    ) -> Result<Option<Vec<R>>> {
+        let path = self.dir().join(R::FILE);
+        let got = match self {
+            Source::Dir(_) => match File::open(&path) {
+                Ok(f) => Some(read_csv_limited::<R, _>(f, &path, opts, limits)?),
+                Err(e) if e.kind() == io::ErrorKind::NotFound => None,
+                Err(e) => return Err(Error::io(&path, e)),
+            },
+            Source::Memory(_, files) => match files.get(R::FILE) {
+                Some(b) => Some(read_csv_limited::<R, _>(&b[..], &path, opts, limits)?),
+                None => None,
+            },
+        };
+        Ok(got.map(|(rows, rep)| {
             report.streams.push(rep);
             rows
-        }),
-    )
+        }))
+    }
+
+    /// The whole log; with `check`, every row also within the limits of
+    /// its stream ([`StreamLimits::for_file`]): the IMU is read first, and
+    /// the other streams' times must lie within [`MAX_IMU_GAP_S`] of its span.
+    fn read_log(&self, opts: &ReadOptions, check: bool) -> Result<(MissionLog, ReadReport)> {
+        let meta = self.meta()?;
+        let lim = |file: &str, window: Option<(f64, f64, String)>| {
+            check.then(|| StreamLimits::for_file(file, &meta, window))
+        };
+        // The IMU first: its span bounds the other streams' times.
+        let mut imu_rep = ReadReport::default();
+        let imu: Option<Vec<ImuRow>> =
+            self.read(opts, lim(ImuRow::FILE, None).as_ref(), &mut imu_rep)?;
+        let span = imu.as_deref().and_then(|r| Some((r.first()?.t, r.last()?.t)));
+        let window = span.map(|(a, b)| {
+            (
+                a - MAX_IMU_GAP_S,
+                b + MAX_IMU_GAP_S,
+                format!(
+                    "samples more than {} s outside the IMU's time span (imu.csv, t = {} to {} s) cannot be navigated",
+                    f64_to_string(MAX_IMU_GAP_S),
+                    f64_to_string(a),
+                    f64_to_string(b)
+                ),
+            )
+        });
+        let mut rep = ReadReport::default();
+        macro_rules! stream {
+            ($t:ty) => {{
+                let l = lim(<$t>::FILE, window.clone());
+                self.read::<$t>(opts, l.as_ref(), &mut rep)?
+            }};
+        }
+        let mut log = MissionLog::new(meta.clone());
+        log.truth = stream!(TruthRow);
+        rep.streams.append(&mut imu_rep.streams);
+        log.imu = imu;
+        log.compass = stream!(CompassRow);
+        log.dvl = stream!(DvlRow);
+        log.gps = stream!(GpsRow);
+        log.gps_fix = stream!(GpsFixRow);
+        log.depth = stream!(DepthRow);
+        Ok((log, rep))
+    }
 }
 
 /// Writes `rows` to `dir/R::FILE`, or removes a stale file of that name when
@@ -121,20 +210,35 @@ impl MissionLog {
         dir: impl AsRef<Path>,
         opts: &ReadOptions,
     ) -> Result<(MissionLog, ReadReport)> {
-        let dir = dir.as_ref();
-        let meta = read_meta(&dir.join(META_FILE))?;
-        let mut rep = ReadReport::default();
-        let log = MissionLog {
-            meta,
-            truth: read_stream(dir, opts, &mut rep)?,
-            imu: read_stream(dir, opts, &mut rep)?,
-            compass: read_stream(dir, opts, &mut rep)?,
-            dvl: read_stream(dir, opts, &mut rep)?,
-            gps: read_stream(dir, opts, &mut rep)?,
-            gps_fix: read_stream(dir, opts, &mut rep)?,
-            depth: read_stream(dir, opts, &mut rep)?,
-        };
-        Ok((log, rep))
+        Source::Dir(dir.as_ref()).read_log(opts, false)
+    }
+
+    /// Reads the log folder `dir` for navigation (what `auvnav run`, the
+    /// bindings' run and navigator-from-log paths read): as
+    /// [`MissionLog::read_with`], and every row also within its stream's
+    /// plausibility limits ([`StreamLimits::for_file`]: times within
+    /// [`super::limits::MAX_MISSION_SPAN_S`], IMU steps at most [`MAX_IMU_GAP_S`], the other
+    /// streams within that of the IMU's span, values within their
+    /// instrument's range). A row outside them is an [`Error::Parse`] naming
+    /// its line and column, or with `opts.skip_bad_rows` skipped and counted.
+    pub fn read_checked(
+        dir: impl AsRef<Path>,
+        opts: &ReadOptions,
+    ) -> Result<(MissionLog, ReadReport)> {
+        Source::Dir(dir.as_ref()).read_log(opts, true)
+    }
+
+    /// As [`MissionLog::read_checked`] (with `check`) or
+    /// [`MissionLog::read_with`], from files held in memory, keyed by file
+    /// name (`mission.toml`, `imu.csv`, ...); `dir` names them in errors.
+    /// For tests and fuzzing.
+    pub fn read_memory(
+        dir: &Path,
+        files: &BTreeMap<String, Vec<u8>>,
+        opts: &ReadOptions,
+        check: bool,
+    ) -> Result<(MissionLog, ReadReport)> {
+        Source::Memory(dir, files).read_log(opts, check)
     }
 
     /// Writes the log into `dir` (created if needed): `mission.toml` and one

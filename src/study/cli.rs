@@ -50,7 +50,7 @@ pub struct FilterArgs {
     /// Filter parameters (TOML; defaults documented in README).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Estimate output rate (Hz).
+    /// Estimate output rate (Hz), 0 < rate <= 1000.
     #[arg(long, default_value_t = DEFAULT_RATE_HZ)]
     pub rate: f64,
 }
@@ -102,7 +102,7 @@ impl FilterArgs {
             gps: self.gps.as_deref().map(str::parse::<GpsMode>).transpose()?,
             init: self.init.parse::<InitMode>()?,
             config,
-            output_rate_hz: self.rate,
+            output_rate_hz: crate::log::check_output_rate("rate", self.rate)?,
         })
     }
 }

@@ -203,7 +203,7 @@ impl HostNavigator {
     /// log through: the log's metadata, the initial state of `args.options.init`.
     pub fn from_log(dir: &Path, args: &RunArgs) -> Result<Self> {
         let spec = args.to_spec()?;
-        let log = MissionLog::read(dir)?;
+        let (log, _) = MissionLog::read_checked(dir, &Default::default())?;
         let init = initial_state(&log, spec.init, &spec.config)?;
         Self::start(spec, log.meta, init)
     }

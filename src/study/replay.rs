@@ -5,8 +5,9 @@
 use std::time::Instant;
 
 use crate::filter::{Estimate, Navigator, SensorSample};
-use crate::log::MissionLog;
-use crate::Result;
+use crate::log::number::f64_to_string;
+use crate::log::{check_output_rate, MissionLog};
+use crate::{Error, Result};
 
 /// Every sample of `log` from time `t0` on, merged by time. At equal times
 /// measurements come before the IMU sample, so the filter predicts to that
@@ -56,24 +57,30 @@ pub struct Replayer {
     period: f64,
     next_out: f64,
     flushed: bool,
+    imu_samples: usize,
+    last: Option<SensorSample>,
 }
 
 impl Replayer {
     /// The replay of every sample of `log` from the navigator's time on,
-    /// with an estimate every `1/output_rate_hz` seconds of mission time.
+    /// with an estimate every `1/output_rate_hz` seconds of mission time
+    /// (`0 < output_rate_hz <=` [`crate::log::MAX_OUTPUT_RATE_HZ`]; the
+    /// error names `rate`, the option's name).
     pub fn new(nav: &Navigator, log: &MissionLog, output_rate_hz: f64) -> Result<Replayer> {
-        if !(output_rate_hz > 0.0 && output_rate_hz.is_finite()) {
-            return Err(crate::Error::param(
-                "output_rate_hz",
-                format!("expected > 0, got {output_rate_hz}"),
-            ));
-        }
+        check_output_rate("rate", output_rate_hz)?;
+        let samples = merged_samples(log, nav.time());
+        let imu_samples = samples
+            .iter()
+            .filter(|s| matches!(s, SensorSample::Imu(_)))
+            .count();
         Ok(Replayer {
-            samples: merged_samples(log, nav.time()),
+            samples,
             next: 0,
             period: 1.0 / output_rate_hz,
             next_out: nav.time(),
             flushed: false,
+            imu_samples,
+            last: None,
         })
     }
 
@@ -83,6 +90,7 @@ impl Replayer {
     pub fn advance(&mut self, nav: &mut Navigator) -> Result<bool> {
         while let Some(s) = self.samples.get(self.next).copied() {
             self.next += 1;
+            self.last = Some(s);
             let is_imu = matches!(s, SensorSample::Imu(_));
             nav.push(s)?;
             if is_imu && nav.time() >= self.next_out - 1e-9 {
@@ -104,10 +112,63 @@ impl Replayer {
     }
 
     /// Estimates a replay of this log will read (an upper bound, for
-    /// allocation).
+    /// allocation): one per output period over the log's span, but never
+    /// more than one per IMU sample (each is read at one), so the bound
+    /// follows the data, not a time or rate written in it.
     pub fn expected_estimates(&self) -> usize {
-        ((log_span(&self.samples) / self.period) as usize).saturating_add(2)
+        let by_span = log_span(&self.samples) / self.period;
+        let by_imu = self.imu_samples.saturating_add(2);
+        if by_span.is_finite() && by_span >= 0.0 {
+            (by_span as usize).saturating_add(2).min(by_imu)
+        } else {
+            by_imu
+        }
     }
+
+    /// `Ok` when every number of `est` that `estimate.csv` holds is finite;
+    /// otherwise an error naming the input sample after which it became
+    /// non-finite (stream and time), not the output.
+    pub fn check_estimate(&self, est: &Estimate) -> Result<()> {
+        if estimate_is_finite(est) {
+            return Ok(());
+        }
+        let after = match &self.last {
+            Some(s) => format!(
+                "after the {} sample at t = {} s ({})",
+                s.kind().name(),
+                f64_to_string(s.t()),
+                stream_file(s)
+            ),
+            None => "before any sample".to_string(),
+        };
+        Err(Error::Other(format!(
+            "the filter's estimate became non-finite at t = {} s, {after}: the input near that time is the likely cause (check it, or read the log with --skip-bad-rows); no estimate.csv was written",
+            f64_to_string(est.t)
+        )))
+    }
+}
+
+/// The file a sample comes from (mission-log-format.md, "Streams").
+pub fn stream_file(s: &SensorSample) -> &'static str {
+    match s {
+        SensorSample::Imu(_) => "imu.csv",
+        SensorSample::Compass(_) => "compass.csv",
+        SensorSample::Dvl(_) => "dvl.csv",
+        SensorSample::Gps(_) => "gps.csv",
+        SensorSample::GpsFix(_) => "gps_fix.csv",
+        SensorSample::Depth(_) => "depth.csv",
+    }
+}
+
+/// True when the state, attitude, 1-sigmas and N_eff of `e` are finite.
+pub fn estimate_is_finite(e: &Estimate) -> bool {
+    e.t.is_finite()
+        && e.pos.iter().all(|x| x.is_finite())
+        && e.vel.iter().all(|x| x.is_finite())
+        && e.q.iter().all(|x| x.is_finite())
+        && e.cov_pos.diagonal().iter().all(|x| x.is_finite())
+        && e.cov_vel.diagonal().iter().all(|x| x.is_finite())
+        && e.ess.is_none_or(f64::is_finite)
 }
 
 /// Push every sample of `log` from the navigator's time on, reading the
@@ -125,7 +186,9 @@ pub fn replay(
     let mut estimates = Vec::with_capacity(r.expected_estimates());
     let mut said = 0;
     while r.advance(nav)? {
-        estimates.push(nav.estimate());
+        let est = nav.estimate();
+        r.check_estimate(&est)?;
+        estimates.push(est);
         let (done, total) = r.progress();
         if done >= said + 4096 {
             on_progress(done, total);

@@ -346,12 +346,73 @@ pub fn start_navigator(
     })
 }
 
+/// The stream files a run can do without: absent, or holding no rows,
+/// they are said once on stderr and listed in `summary.json`'s
+/// `missing_streams`.
+pub const OPTIONAL_STREAMS: [&str; 5] =
+    ["compass.csv", "dvl.csv", "gps.csv", "gps_fix.csv", "depth.csv"];
+
+/// The [`OPTIONAL_STREAMS`] that `log` lacks or holds no rows in.
+pub fn missing_streams(log: &MissionLog) -> Vec<String> {
+    let empty = [
+        log.compass.as_ref().is_none_or(Vec::is_empty),
+        log.dvl.as_ref().is_none_or(Vec::is_empty),
+        log.gps.as_ref().is_none_or(Vec::is_empty),
+        log.gps_fix.as_ref().is_none_or(Vec::is_empty),
+        log.depth.as_ref().is_none_or(Vec::is_empty),
+    ];
+    OPTIONAL_STREAMS
+        .iter()
+        .zip(empty)
+        .filter(|(_, e)| *e)
+        .map(|(f, _)| f.to_string())
+        .collect()
+}
+
+/// `Ok` when `log` has IMU samples: every filter predicts with them. The
+/// error names imu.csv.
+pub fn require_imu(log: &MissionLog) -> Result<()> {
+    match log.imu.as_deref() {
+        Some([_, ..]) => Ok(()),
+        Some([]) => Err(Error::Other(
+            "imu.csv holds no rows (only its header): every filter predicts with the IMU; \
+             a log to navigate needs imu.csv with t,ax,ay,az,gx,gy,gz rows"
+                .into(),
+        )),
+        None => Err(Error::Other(
+            "imu.csv is missing from the log folder: every filter predicts with the IMU; \
+             a log to navigate needs imu.csv (t,ax,ay,az,gx,gy,gz)"
+                .into(),
+        )),
+    }
+}
+
+/// Adds what reading the log skipped to `summary.counts` (with
+/// `--skip-bad-rows`): `skipped_rows` in all and `skipped_rows_{stream}`
+/// per file that had any.
+pub fn add_skipped_counts(summary: &mut RunSummary, report: &crate::log::ReadReport) {
+    summary
+        .counts
+        .insert("skipped_rows".into(), report.total_skipped() as u64);
+    for s in report.streams.iter().filter(|s| s.skipped > 0) {
+        let stem = s
+            .path
+            .file_stem()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+        summary
+            .counts
+            .insert(format!("skipped_rows_{stem}"), s.skipped as u64);
+    }
+}
+
 /// Run `spec` over `log`; `on_progress(done, total)` follows the samples.
+/// The log must have IMU samples ([`require_imu`]).
 pub fn run_log(
     log: &MissionLog,
     spec: &RunSpec,
     on_progress: impl FnMut(usize, usize),
 ) -> Result<RunResult> {
+    require_imu(log)?;
     let init = initial_state(log, spec.init, &spec.config)?;
     let StartedRun {
         mut nav,
@@ -440,6 +501,7 @@ pub fn finish_run(log: &MissionLog, spec: &RunSpec, done: FinishedRun<'_>) -> Re
             .then_some(spec.particles),
         events: stats.last_event.clone().into_iter().collect(),
         counts,
+        missing_streams: missing_streams(log),
     };
     Ok(RunResult {
         rows,

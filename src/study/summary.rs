@@ -56,8 +56,14 @@ pub struct RunSummary {
     /// Counters: accepted updates per sensor, navigator counts, degeneracy
     /// events; for particle filters also `pf_updates`, `pf_resamples`,
     /// `pf_injected`, `pf_replaced` and `pf_all_zero` (see
-    /// [`crate::filter::particle::ParticleStats`]).
+    /// [`crate::filter::particle::ParticleStats`]); with `--skip-bad-rows`
+    /// also `skipped_rows` and `skipped_rows_{stream}`.
     pub counts: BTreeMap<String, u64>,
+    /// The optional stream files the log lacks or holds no rows in
+    /// (`dvl.csv`, ...): the run went on without them. Absent from the JSON
+    /// when none is missing (so older summaries read the same).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub missing_streams: Vec<String>,
 }
 
 impl RunSummary {
@@ -74,6 +80,7 @@ impl RunSummary {
             particles: None,
             events: Vec::new(),
             counts: BTreeMap::new(),
+            missing_streams: Vec::new(),
         }
     }
 

@@ -127,7 +127,7 @@ fn run<'py>(
     let result = py
         .detach(|| {
             let spec = args.to_spec()?;
-            let log = MissionLog::read(&log_dir)?;
+            let (log, _) = MissionLog::read_checked(&log_dir, &Default::default())?;
             let result = run_log(&log, &spec, |_, _| {})?;
             if let Some(out) = &out {
                 write_run_folder(out, &result)?;
