@@ -143,7 +143,11 @@ fn base_files(duration_s: f64) -> Result<BTreeMap<String, Vec<u8>>, String> {
     let mut files = BTreeMap::new();
     for e in std::fs::read_dir(dir.path()).map_err(|e| e.to_string())? {
         let p = e.map_err(|e| e.to_string())?.path();
-        let name = p.file_name().unwrap_or_default().to_string_lossy().into_owned();
+        let name = p
+            .file_name()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .into_owned();
         files.insert(name, std::fs::read(&p).map_err(|e| e.to_string())?);
     }
     Ok(files)
@@ -151,18 +155,48 @@ fn base_files(duration_s: f64) -> Result<BTreeMap<String, Vec<u8>>, String> {
 
 /// Numbers that break naive readers and filters.
 const SPECIAL: [&str; 22] = [
-    "1e300", "-1e300", "1e308", "-1.7976931348623157e308", "5e-324", "1e15", "1e9", "1e6",
-    "2592001", "NaN", "inf", "-inf", "-0", "0", "-1", "", "abc", "0x10", "1e", "4294967296",
-    "18446744073709551616", "99999999999999999999999999999999999999999",
+    "1e300",
+    "-1e300",
+    "1e308",
+    "-1.7976931348623157e308",
+    "5e-324",
+    "1e15",
+    "1e9",
+    "1e6",
+    "2592001",
+    "NaN",
+    "inf",
+    "-inf",
+    "-0",
+    "0",
+    "-1",
+    "",
+    "abc",
+    "0x10",
+    "1e",
+    "4294967296",
+    "18446744073709551616",
+    "99999999999999999999999999999999999999999",
 ];
 
 /// Far-future (or past) times for a row's `t`.
 const TIMES: [&str; 10] = [
-    "1e6", "1e9", "1e15", "1e300", "2592000", "2592000.5", "100", "70", "-5", "-1e300",
+    "1e6",
+    "1e9",
+    "1e15",
+    "1e300",
+    "2592000",
+    "2592000.5",
+    "100",
+    "70",
+    "-5",
+    "-1e300",
 ];
 
 fn lines(b: &[u8]) -> Vec<Vec<u8>> {
-    b.split_inclusive(|&c| c == b'\n').map(<[u8]>::to_vec).collect()
+    b.split_inclusive(|&c| c == b'\n')
+        .map(<[u8]>::to_vec)
+        .collect()
 }
 
 fn set_field(line: &[u8], k: usize, val: &[u8]) -> Vec<u8> {
@@ -243,7 +277,11 @@ fn mutate(files: &mut BTreeMap<String, Vec<u8>>, rng: &mut ChaCha8Rng) -> &'stat
         }
         8 | 9 if n > 1 && name.ends_with(".csv") => {
             // A far-future time, mostly on the last row (sorted order kept).
-            let i = if rng.random_bool(0.5) { n - 1 } else { row(rng) };
+            let i = if rng.random_bool(0.5) {
+                n - 1
+            } else {
+                row(rng)
+            };
             let v = TIMES[rng.random_range(0..TIMES.len())].as_bytes();
             ls[i] = set_field(&ls[i], 0, v);
             "far_time"
@@ -449,7 +487,10 @@ fn parent(o: &Opts) -> Result<(), String> {
                     let _ = child.wait();
                     match started {
                         Some(i) => {
-                            tally.add("hang", format!("iteration {i}: over {} ms", o.time_limit_ms));
+                            tally.add(
+                                "hang",
+                                format!("iteration {i}: over {} ms", o.time_limit_ms),
+                            );
                             next = i + 1;
                         }
                         None => return Err("the worker did not start".into()),
@@ -469,6 +510,7 @@ fn parent(o: &Opts) -> Result<(), String> {
             }
             if last_said.elapsed() > Duration::from_secs(30) {
                 last_said = Instant::now();
+                write_report(o, &tally, start.elapsed().as_secs_f64(), true)?;
                 eprintln!(
                     "fuzz_logs: {} / {} iterations, {:.0} /s; {:?}",
                     tally.done,
@@ -479,10 +521,16 @@ fn parent(o: &Opts) -> Result<(), String> {
             }
         }
     }
-    let wall = start.elapsed().as_secs_f64();
+    write_report(o, &tally, start.elapsed().as_secs_f64(), false)
+}
+
+/// Prints (when final) and writes the counts as JSON; `partial` while the
+/// run goes on (written every 30 s, so a stopped run keeps its counts).
+fn write_report(o: &Opts, tally: &Tally, wall: f64, partial: bool) -> Result<(), String> {
     let bad = ["panic", "hang", "abort", "nonfinite"];
     let json = serde_json::json!({
         "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "partial": partial,
         "iterations": tally.done,
         "seed": o.seed,
         "from": o.from,
@@ -498,7 +546,9 @@ fn parent(o: &Opts) -> Result<(), String> {
         "iterations_per_s": tally.done as f64 / wall,
     });
     let text = serde_json::to_string_pretty(&json).map_err(|e| e.to_string())?;
-    println!("{text}");
+    if !partial {
+        println!("{text}");
+    }
     if let Some(p) = &o.out {
         if let Some(d) = p.parent() {
             std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;

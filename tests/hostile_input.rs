@@ -149,16 +149,29 @@ fn the_rest_log_is_accepted_and_navigates_to_rest() {
 fn far_future_times_are_refused_with_line_and_column() {
     let dir = write_rest_log();
     let last = n_lines(dir.path(), "imu.csv");
-    for (t, what) in [("1e15", "30 days"), ("1e300", "30 days"), ("2592001", "30 days")] {
+    for (t, what) in [
+        ("1e15", "30 days"),
+        ("1e300", "30 days"),
+        ("2592001", "30 days"),
+    ] {
         set_field(dir.path(), "imu.csv", last, 0, t);
-        let (file, line, col, msg) =
-            parse_at(MissionLog::read_checked(dir.path(), &ReadOptions::default()));
-        assert_eq!((file.as_str(), line, col), ("imu.csv", last as u64, 1), "{msg}");
+        let (file, line, col, msg) = parse_at(MissionLog::read_checked(
+            dir.path(),
+            &ReadOptions::default(),
+        ));
+        assert_eq!(
+            (file.as_str(), line, col),
+            ("imu.csv", last as u64, 1),
+            "{msg}"
+        );
         assert!(msg.contains(what) && msg.contains("[0, 2592000]"), "{msg}");
     }
     // Within the span but 1e6 s after the previous IMU sample: a gap.
     set_field(dir.path(), "imu.csv", last, 0, "1e6");
-    let (_, line, col, msg) = parse_at(MissionLog::read_checked(dir.path(), &ReadOptions::default()));
+    let (_, line, col, msg) = parse_at(MissionLog::read_checked(
+        dir.path(),
+        &ReadOptions::default(),
+    ));
     assert_eq!((line, col), (last as u64, 1));
     assert!(msg.contains("at most 60 s apart"), "{msg}");
     // Skipped on request: the rest of the stream is read, one row counted.
@@ -175,9 +188,15 @@ fn far_future_times_are_refused_with_line_and_column() {
     let dir = write_rest_log();
     let dl = n_lines(dir.path(), "depth.csv");
     set_field(dir.path(), "depth.csv", dl, 0, "1e6");
-    let (file, line, _, msg) = parse_at(MissionLog::read_checked(dir.path(), &ReadOptions::default()));
+    let (file, line, _, msg) = parse_at(MissionLog::read_checked(
+        dir.path(),
+        &ReadOptions::default(),
+    ));
     assert_eq!((file.as_str(), line), ("depth.csv", dl as u64));
-    assert!(msg.contains("IMU's time span") && msg.contains("[0, 62]"), "{msg}");
+    assert!(
+        msg.contains("IMU's time span") && msg.contains("[0, 62]"),
+        "{msg}"
+    );
     // The format-level reader still takes any finite time (round trips).
     assert!(MissionLog::read(dir.path()).is_ok());
 }
@@ -205,10 +224,15 @@ fn absurd_output_rates_are_refused_naming_rate() {
 fn an_absurd_imu_value_never_reaches_a_filter() {
     let dir = write_rest_log();
     set_field(dir.path(), "imu.csv", 52, 1, "1e300");
-    let (file, line, col, msg) =
-        parse_at(MissionLog::read_checked(dir.path(), &ReadOptions::default()));
+    let (file, line, col, msg) = parse_at(MissionLog::read_checked(
+        dir.path(),
+        &ReadOptions::default(),
+    ));
     assert_eq!((file.as_str(), line, col), ("imu.csv", 52, 2));
-    assert!(msg.contains("`ax` = 1e300") && msg.contains("16 g"), "{msg}");
+    assert!(
+        msg.contains("`ax` = 1e300") && msg.contains("16 g"),
+        "{msg}"
+    );
     // Skipped: the filters see only good rows and stay at rest.
     let (log, rep) = MissionLog::read_checked(
         dir.path(),
@@ -233,7 +257,10 @@ fn an_absurd_imu_value_never_reaches_a_filter() {
     ] {
         let dir = write_rest_log();
         set_field(dir.path(), file, 2, col, val);
-        let (f, line, c, msg) = parse_at(MissionLog::read_checked(dir.path(), &ReadOptions::default()));
+        let (f, line, c, msg) = parse_at(MissionLog::read_checked(
+            dir.path(),
+            &ReadOptions::default(),
+        ));
         assert_eq!((f.as_str(), line, c), (file, 2, col as u64 + 1), "{msg}");
         assert!(msg.contains(name) && msg.contains("accepted"), "{msg}");
     }
@@ -243,10 +270,16 @@ fn an_absurd_imu_value_never_reaches_a_filter() {
 fn a_missing_or_empty_imu_is_an_error_naming_it() {
     let mut log = rest_log();
     log.imu = None;
-    let e = run_log(&log, &spec("ekf"), |_, _| {}).err().unwrap().to_string();
+    let e = run_log(&log, &spec("ekf"), |_, _| {})
+        .err()
+        .unwrap()
+        .to_string();
     assert!(e.contains("imu.csv is missing"), "{e}");
     log.imu = Some(Vec::new());
-    let e = run_log(&log, &spec("eskf"), |_, _| {}).err().unwrap().to_string();
+    let e = run_log(&log, &spec("eskf"), |_, _| {})
+        .err()
+        .unwrap()
+        .to_string();
     assert!(e.contains("imu.csv holds no rows"), "{e}");
 }
 
@@ -268,7 +301,11 @@ fn a_failed_estimate_write_leaves_no_file() {
     ];
     rows[500].pos[0] = f64::NAN;
     assert!(write_estimates(&p, &rows).is_err());
-    assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0, "a file was left");
+    assert_eq!(
+        fs::read_dir(dir.path()).unwrap().count(),
+        0,
+        "a file was left"
+    );
     rows[500].pos[0] = 0.0;
     write_estimates(&p, &rows).unwrap();
     assert_eq!(read_estimates(&p).unwrap().len(), 600);
@@ -288,12 +325,17 @@ fn cli_warns_of_missing_streams_and_counts_skipped_rows() {
     set_field(dir.path(), "imu.csv", 52, 1, "1e300");
     let out = tempfile::tempdir().unwrap();
     let (log, o) = (dir.path().to_str().unwrap(), out.path().to_str().unwrap());
-    let base = ["run", "--log", log, "--filter", "ekf", "--out", o, "--quiet"];
+    let base = [
+        "run", "--log", log, "--filter", "ekf", "--out", o, "--quiet",
+    ];
     // Strict: refused at the reader, naming the row and column.
     let r = auvnav(&base);
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(!r.status.success());
-    assert!(err.contains("imu.csv:52:2") && err.contains("--skip-bad-rows"), "{err}");
+    assert!(
+        err.contains("imu.csv:52:2") && err.contains("--skip-bad-rows"),
+        "{err}"
+    );
     assert!(!out.path().join("estimate.csv").exists());
     // Skipping: one line each about the skipped row and the missing DVL.
     let r = auvnav(&[&base[..], &["--skip-bad-rows"]].concat());
@@ -302,15 +344,23 @@ fn cli_warns_of_missing_streams_and_counts_skipped_rows() {
     assert_eq!(err.matches("dvl.csv").count(), 1, "{err}");
     assert_eq!(err.matches("skipped 1 bad row").count(), 1, "{err}");
     let s: serde_json::Value =
-        serde_json::from_str(&fs::read_to_string(out.path().join("summary.json")).unwrap()).unwrap();
-    assert_eq!(s["missing_streams"], serde_json::json!(["dvl.csv"]));
+        serde_json::from_str(&fs::read_to_string(out.path().join("summary.json")).unwrap())
+            .unwrap();
+    // The fixture has no pseudo-ranges either.
+    assert_eq!(
+        s["missing_streams"],
+        serde_json::json!(["dvl.csv", "gps.csv"])
+    );
     assert_eq!(s["counts"]["skipped_rows"], 1);
     assert_eq!(s["counts"]["skipped_rows_imu"], 1);
     // A missing imu.csv is named.
     fs::remove_file(dir.path().join("imu.csv")).unwrap();
     let r = auvnav(&base);
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(!r.status.success() && err.contains("imu.csv is missing"), "{err}");
+    assert!(
+        !r.status.success() && err.contains("imu.csv is missing"),
+        "{err}"
+    );
     // So is --rate out of range.
     let r = auvnav(&[&base[..], &["--rate", "1e300"]].concat());
     let err = String::from_utf8_lossy(&r.stderr);

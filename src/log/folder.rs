@@ -87,12 +87,11 @@ impl Source<'_> {
         match self {
             Source::Dir(_) => read_meta(&path),
             Source::Memory(_, files) => {
-                let bytes = files.get(META_FILE).ok_or_else(|| {
-                    Error::io(&path, io::Error::from(io::ErrorKind::NotFound))
-                })?;
-                let text = std::str::from_utf8(bytes).map_err(|e| {
-                    Error::io(&path, io::Error::new(io::ErrorKind::InvalidData, e))
-                })?;
+                let bytes = files
+                    .get(META_FILE)
+                    .ok_or_else(|| Error::io(&path, io::Error::from(io::ErrorKind::NotFound)))?;
+                let text = std::str::from_utf8(bytes)
+                    .map_err(|e| Error::io(&path, io::Error::new(io::ErrorKind::InvalidData, e)))?;
                 parse_meta(text, &path)
             }
         }
@@ -134,7 +133,9 @@ impl Source<'_> {
         let mut imu_rep = ReadReport::default();
         let imu: Option<Vec<ImuRow>> =
             self.read(opts, lim(ImuRow::FILE, None).as_ref(), &mut imu_rep)?;
-        let span = imu.as_deref().and_then(|r| Some((r.first()?.t, r.last()?.t)));
+        let span = imu
+            .as_deref()
+            .and_then(|r| Some((r.first()?.t, r.last()?.t)));
         let window = span.map(|(a, b)| {
             (
                 a - MAX_IMU_GAP_S,

@@ -147,11 +147,15 @@ impl StreamLimits {
         let k = NOISE_SIGMAS;
         match file {
             "imu.csv" => {
-                let (sa, sg) = meta.imu.map_or((0.0, 0.0), |m| (m.sigma_accel, m.sigma_gyro));
+                let (sa, sg) = meta
+                    .imu
+                    .map_or((0.0, 0.0), |m| (m.sigma_accel, m.sigma_gyro));
                 let a = ACCEL_RANGE_G * meta.gravity.g.abs() + k * sa;
                 let g = GYRO_RANGE_RAD_S + k * sg;
-                let wa = "the IMU's accelerometer range (16 g by default: mission.toml gives no range)";
-                let wg = "the IMU's gyro range (2000 deg/s by default: mission.toml gives no range)";
+                let wa =
+                    "the IMU's accelerometer range (16 g by default: mission.toml gives no range)";
+                let wg =
+                    "the IMU's gyro range (2000 deg/s by default: mission.toml gives no range)";
                 l.ranges = (1..4).map(|c| sym(c, a, "m/s^2", wa)).collect();
                 l.ranges.extend((4..7).map(|c| sym(c, g, "rad/s", wg)));
                 l.max_gap = Some(MAX_IMU_GAP_S);
@@ -192,7 +196,13 @@ impl StreamLimits {
                 l.ranges = vec![
                     sym(1, NED_HORIZONTAL_MAX_M, "m", h),
                     sym(2, NED_HORIZONTAL_MAX_M, "m", h),
-                    range(3, NED_DOWN_RANGE_M.0, NED_DOWN_RANGE_M.1, "m", "a fix's altitude"),
+                    range(
+                        3,
+                        NED_DOWN_RANGE_M.0,
+                        NED_DOWN_RANGE_M.1,
+                        "m",
+                        "a fix's altitude",
+                    ),
                     range(4, 0.0, GPS_SIGMA_MAX_M, "m", "a fix's 1-sigma"),
                     range(5, 0.0, GPS_SIGMA_MAX_M, "m", "a fix's 1-sigma"),
                 ];
@@ -212,7 +222,13 @@ impl StreamLimits {
                 l.ranges = vec![
                     sym(1, NED_HORIZONTAL_MAX_M, "m", h),
                     sym(2, NED_HORIZONTAL_MAX_M, "m", h),
-                    range(3, NED_DOWN_RANGE_M.0, NED_DOWN_RANGE_M.1, "m", "the ocean's depths"),
+                    range(
+                        3,
+                        NED_DOWN_RANGE_M.0,
+                        NED_DOWN_RANGE_M.1,
+                        "m",
+                        "the ocean's depths",
+                    ),
                 ];
                 l.ranges
                     .extend((4..8).map(|c| sym(c, 1.0 + 1e-6, "", "a unit quaternion")));

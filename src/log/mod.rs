@@ -19,7 +19,9 @@ pub use csv_read::{
 pub use csv_write::{write_csv, CsvWriter};
 pub use estimate::{read_estimates, read_estimates_with, write_estimates};
 pub use folder::{MissionLog, ReadReport, META_FILE, QUAT_NORM_TOL};
-pub use limits::{check_output_rate, StreamLimits, MAX_IMU_GAP_S, MAX_MISSION_SPAN_S, MAX_OUTPUT_RATE_HZ};
+pub use limits::{
+    check_output_rate, StreamLimits, MAX_IMU_GAP_S, MAX_MISSION_SPAN_S, MAX_OUTPUT_RATE_HZ,
+};
 pub use meta::*;
 pub use meta_toml::{meta_to_toml, parse_meta, read_meta, write_meta};
 pub use records::*;

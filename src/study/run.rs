@@ -349,8 +349,13 @@ pub fn start_navigator(
 /// The stream files a run can do without: absent, or holding no rows,
 /// they are said once on stderr and listed in `summary.json`'s
 /// `missing_streams`.
-pub const OPTIONAL_STREAMS: [&str; 5] =
-    ["compass.csv", "dvl.csv", "gps.csv", "gps_fix.csv", "depth.csv"];
+pub const OPTIONAL_STREAMS: [&str; 5] = [
+    "compass.csv",
+    "dvl.csv",
+    "gps.csv",
+    "gps_fix.csv",
+    "depth.csv",
+];
 
 /// The [`OPTIONAL_STREAMS`] that `log` lacks or holds no rows in.
 pub fn missing_streams(log: &MissionLog) -> Vec<String> {
