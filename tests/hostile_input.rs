@@ -366,3 +366,31 @@ fn cli_warns_of_missing_streams_and_counts_skipped_rows() {
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(!r.status.success() && err.contains("`rate`"), "{err}");
 }
+
+#[test]
+fn a_non_finite_estimate_names_the_input_time_not_the_output() {
+    // Read with the format-level reader only (as a tool might), ax = 1e300
+    // reaches the particle filter: its estimate turns non-finite, and the
+    // run stops naming the IMU sample, before any estimate.csv is written.
+    let dir = write_rest_log();
+    set_field(dir.path(), "imu.csv", 52, 1, "1e300");
+    let log = MissionLog::read(dir.path()).unwrap();
+    let e = run_log(&log, &spec("bootstrap"), |_, _| {})
+        .err()
+        .expect("a non-finite estimate stops the run")
+        .to_string();
+    assert!(
+        e.contains("non-finite") && e.contains("imu.csv") && !e.contains("estimate.csv:"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_scenario_longer_than_the_mission_span_is_refused() {
+    let mut sc = auvnav::sim::Scenario::quick();
+    sc.t_max = 1e15;
+    let e = sc.validate().expect_err("refused").to_string();
+    assert!(e.contains("`t_max`") && e.contains("30 days"), "{e}");
+    sc.t_max = MAX_MISSION_SPAN_S;
+    assert!(sc.validate().is_ok());
+}

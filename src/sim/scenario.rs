@@ -138,10 +138,14 @@ impl Scenario {
                 format!("expected 4..=32, got {}", self.satellites),
             ));
         }
-        if !(self.t_max > 0.0 && self.t_max.is_finite()) {
+        let span = crate::log::MAX_MISSION_SPAN_S;
+        if !(self.t_max > 0.0 && self.t_max <= span) {
             return Err(Error::param(
                 "t_max",
-                "expected a positive number of seconds",
+                format!(
+                    "expected a positive number of seconds, at most {span} (30 days: the longest mission a log may hold), got {}",
+                    self.t_max
+                ),
             ));
         }
         self.validate_sensors()?;
