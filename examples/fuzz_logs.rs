@@ -337,7 +337,7 @@ fn iteration(base: &BTreeMap<String, Vec<u8>>, o: &Opts, i: u64) -> (&'static st
     }
     let skip = rng.random_bool(0.3);
     let filter = FILTERS[(i % FILTERS.len() as u64) as usize];
-    let init = if (i / 6) % 2 == 0 {
+    let init = if (i / 6).is_multiple_of(2) {
         InitMode::Sensors
     } else {
         InitMode::Truth

@@ -394,3 +394,19 @@ fn a_scenario_longer_than_the_mission_span_is_refused() {
     sc.t_max = MAX_MISSION_SPAN_S;
     assert!(sc.validate().is_ok());
 }
+
+#[test]
+fn truth_that_misses_the_estimates_is_named() {
+    // Found by fuzz_logs: a truncated truth.csv that ends before the first
+    // estimate. The error names truth.csv and both spans.
+    let mut log = rest_log();
+    log.truth.as_mut().unwrap().retain(|r| r.t <= 0.0);
+    let mut s = spec("ekf");
+    s.init = InitMode::Sensors;
+    log.gps_fix.as_mut().unwrap().retain(|r| r.t >= 0.5);
+    let e = run_log(&log, &s, |_, _| {}).err().unwrap().to_string();
+    assert!(
+        e.contains("truth.csv covers t = 0 to 0 s") && e.contains("imu.csv"),
+        "{e}"
+    );
+}

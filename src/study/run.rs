@@ -458,13 +458,28 @@ pub struct FinishedRun<'a> {
     pub adapter: Option<super::summary::AdapterSummary>,
 }
 
+/// A scoring failure with the spans of truth.csv and of the estimates, so
+/// that the message names the file at fault.
+fn scoring_error(e: Error, truth: &[crate::log::TruthRow], rows: &[EstimateRow]) -> Error {
+    let span = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) => format!("t = {a} to {b} s"),
+        _ => "none".to_string(),
+    };
+    Error::Other(format!(
+        "{e}: truth.csv covers {}, the estimates {}; check truth.csv and imu.csv (the estimates follow the IMU)",
+        span(truth.first().map(|r| r.t), truth.last().map(|r| r.t)),
+        span(rows.first().map(|r| r.t), rows.last().map(|r| r.t)),
+    ))
+}
+
 /// Score a finished run against the log's truth and write its summary.
 pub fn finish_run(log: &MissionLog, spec: &RunSpec, done: FinishedRun<'_>) -> Result<RunResult> {
     let rows: Vec<EstimateRow> = done.estimates.iter().map(|e| e.to_row()).collect();
     let (metrics, series) = match log.truth.as_deref() {
         Some(truth) if !truth.is_empty() => {
             let covs: Vec<_> = done.estimates.iter().map(|e| e.cov_nav).collect();
-            let (m, s) = score(truth, &rows, Some(&covs), &score_options(&log.meta))?;
+            let (m, s) = score(truth, &rows, Some(&covs), &score_options(&log.meta))
+                .map_err(|e| scoring_error(e, truth, &rows))?;
             (Some(m), Some(s))
         }
         _ => (None, None),
