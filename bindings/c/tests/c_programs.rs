@@ -12,11 +12,17 @@ use auvnav::sim::{simulate, Case, Scenario, SimOptions};
 use auvnav::study::cli::RunArgs;
 use auvnav::study::run::run_log;
 
-/// `target/release` (or `debug`): where cargo put `libauvnav_c` for this test.
+/// Where cargo put `libauvnav_c.so` for this test: `target/<profile>/deps`
+/// (beside this test's executable, where `cargo test` builds the cdylib as
+/// a dependency and does not always copy it up), else `target/<profile>`
+/// (where `cargo build` puts it).
 fn lib_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("the test's path");
-    exe.parent()
-        .and_then(Path::parent)
+    let deps = exe.parent().expect("target/<profile>/deps/<test>");
+    if deps.join("libauvnav_c.so").exists() {
+        return deps.to_path_buf();
+    }
+    deps.parent()
         .expect("target/<profile>/deps/<test>")
         .to_path_buf()
 }
@@ -27,7 +33,7 @@ fn compile(source: &str, out: &Path) {
     let lib = lib_dir();
     assert!(
         lib.join("libauvnav_c.so").exists(),
-        "no libauvnav_c.so in {}",
+        "no libauvnav_c.so in {} or its deps/",
         lib.display()
     );
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
