@@ -93,6 +93,11 @@ fn push_says_what_became_of_a_sample() {
         (s.pushed, s.nonfinite, s.late_dropped, s.late_applied),
         (5, 1, 2, 1)
     );
+    // a far-future timestamp is an error naming the stream, counted, unused
+    let e = h.push(imu(1e15, 0.0).unwrap()).unwrap_err().to_string();
+    assert!(e.contains("imu.t") && e.contains("max_ahead_s"), "{e}");
+    let s = h.navigator().stats();
+    assert_eq!((s.pushed, s.too_far_ahead, s.imu_samples), (6, 1, 1));
 }
 
 #[test]

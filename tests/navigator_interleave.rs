@@ -193,3 +193,66 @@ fn navigator_snapshot_restores_buffer_and_filter() {
         assert_eq!(a.stats(), b.stats());
     }
 }
+
+/// Far-future timestamps (an IMU sample at 1e15 s, a DVL sample 1e9 s
+/// ahead, a fix at 61 s past the filter's time) are refused with an error
+/// naming the stream's `t` and counted; nothing is allocated from them
+/// (1e15 s at 0.02 s steps would be 5e16 steps), and the navigator goes on
+/// to the same estimate, bit for bit, as one that never saw them.
+#[test]
+fn far_future_samples_are_refused_and_change_nothing() {
+    let syn = circle(Opts {
+        duration: 10.0,
+        ..Opts::default()
+    });
+    let cfg = FilterConfig::default();
+    let ncfg = NavigatorConfig::default();
+    let mut clean = Navigator::new(filter("ekf", &cfg), ncfg).unwrap();
+    let mut hit = Navigator::new(filter("ekf", &cfg), ncfg).unwrap();
+    let mut refused = 0;
+    for (i, s) in syn.samples.iter().enumerate() {
+        clean.push(*s).unwrap();
+        hit.push(*s).unwrap();
+        if i % 97 == 13 {
+            let now = hit.time();
+            let far = [
+                SensorSample::Imu(auvnav::log::ImuRow {
+                    t: 1e15,
+                    accel: [0.0, 0.0, -9.81],
+                    gyro: [0.0; 3],
+                }),
+                SensorSample::Dvl(DvlRow {
+                    t: now + 1e9,
+                    beams: [0.5; 4],
+                }),
+                SensorSample::Dvl(DvlRow {
+                    t: now + ncfg.max_ahead_s + 1.0,
+                    beams: [0.5; 4],
+                }),
+            ];
+            for f in far {
+                let err = hit.push(f).expect_err("a far-future sample is refused");
+                let text = err.to_string();
+                let field = format!("{}.t", f.kind().name());
+                assert!(text.contains(&field), "error names {field}: {text}");
+                assert!(text.contains("max_ahead_s"), "{text}");
+                refused += 1;
+            }
+        }
+    }
+    clean.flush().unwrap();
+    hit.flush().unwrap();
+    assert!(refused >= 9);
+    assert_eq!(hit.stats().too_far_ahead, refused);
+    assert_eq!(clean.estimate(), hit.estimate());
+    assert_eq!(clean.filter_stats(), hit.filter_stats());
+    // the bound itself is checked
+    for bad in [0.0, -1.0, f64::NAN, 1e6] {
+        let c = NavigatorConfig {
+            max_ahead_s: bad,
+            ..NavigatorConfig::default()
+        };
+        let e = Navigator::new(filter("ekf", &cfg), c).err().expect("refused");
+        assert!(e.to_string().contains("max_ahead_s"), "{e}");
+    }
+}

@@ -23,7 +23,10 @@
 //! applied at the current time if it is at most `max_latency_s` late, else
 //! dropped; late IMU samples are dropped; all are counted. A sample with a
 //! non-finite number is never buffered: it is counted and, per `nonfinite`,
-//! refused with an error or skipped.
+//! refused with an error or skipped. A sample more than `max_ahead_s` past
+//! the filter's time (a far-future timestamp) is refused with an error
+//! naming its stream and time, counted, and never buffered, so that no
+//! prediction is sized from it; the navigator goes on.
 //!
 //! Comparisons are written `!(x > 0.0)` on purpose: they also catch NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -75,7 +78,18 @@ pub struct NavigatorConfig {
     pub imu_hold: ImuHold,
     /// Longest single prediction step (s). Default 0.02.
     pub max_step_s: f64,
+    /// Samples more than this far (s) past the filter's time are refused
+    /// (a far-future timestamp); at most 86400. Default 60 s, the log
+    /// reader's longest IMU gap ([`crate::log::limits`]).
+    pub max_ahead_s: f64,
 }
+
+/// The most sub-steps one prediction between two samples may take (it
+/// bounds the step buffer: 10^6 steps is about 64 MB).
+const MAX_PREDICT_STEPS: f64 = 1e6;
+
+/// The largest `max_ahead_s` accepted (s): one day.
+pub const MAX_AHEAD_LIMIT_S: f64 = 86_400.0;
 
 impl Default for NavigatorConfig {
     fn default() -> Self {
@@ -85,6 +99,7 @@ impl Default for NavigatorConfig {
             nonfinite: NonFinitePolicy::Skip,
             imu_hold: ImuHold::Interpolate,
             max_step_s: 0.02,
+            max_ahead_s: 60.0,
         }
     }
 }
@@ -104,6 +119,9 @@ pub struct NavigatorStats {
     pub late_dropped: u64,
     /// Samples with a non-finite number, refused.
     pub nonfinite: u64,
+    /// Samples more than `max_ahead_s` past the filter's time, refused.
+    #[serde(default)]
+    pub too_far_ahead: u64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -176,7 +194,19 @@ fn predict_to(
         return Ok(());
     }
     let span = target - from;
-    let n = (span / cfg.max_step_s).ceil().max(1.0) as usize;
+    let steps_needed = (span / cfg.max_step_s).ceil().max(1.0);
+    if !(steps_needed <= MAX_PREDICT_STEPS) {
+        return Err(Error::param(
+            "max_step_s",
+            format!(
+                "predicting {span} s from t = {from} s in steps of {} s takes {steps_needed:e} \
+                 steps; expected at most {MAX_PREDICT_STEPS:e} (raise max_step_s, or push the \
+                 IMU samples between)",
+                cfg.max_step_s
+            ),
+        ));
+    }
+    let n = steps_needed as usize;
     let dt = span / n as f64;
     let mut steps = Vec::with_capacity(n);
     for i in 0..n {
@@ -213,6 +243,12 @@ impl Navigator {
                 format!("got {}; expected > 0", cfg.max_step_s),
             ));
         }
+        if !(cfg.max_ahead_s > 0.0 && cfg.max_ahead_s <= MAX_AHEAD_LIMIT_S) {
+            return Err(Error::param(
+                "max_ahead_s",
+                format!("got {}; expected 0 < max_ahead_s <= {MAX_AHEAD_LIMIT_S} (s)", cfg.max_ahead_s),
+            ));
+        }
         Ok(Navigator {
             filter,
             cfg,
@@ -242,6 +278,18 @@ impl Navigator {
         let now = self.filter.time();
         if t < now {
             return self.late(sample, now);
+        }
+        if t - now > self.cfg.max_ahead_s {
+            self.buf.stats.too_far_ahead += 1;
+            return Err(Error::param(
+                format!("{}.t", sample.kind().name()),
+                format!(
+                    "got t = {t} s, {:.6e} s past the filter's time {now} s; expected at most \
+                     max_ahead_s = {} s ahead (the sample was not used)",
+                    t - now,
+                    self.cfg.max_ahead_s
+                ),
+            ));
         }
         let pos = self
             .buf

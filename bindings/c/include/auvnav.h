@@ -184,6 +184,9 @@ typedef struct AuvnavStats {
   uint64_t late_dropped;
   // Samples with a non-finite number, not used.
   uint64_t nonfinite;
+  // Samples more than `max_ahead_s` (60 s) past the filter's time, refused
+  // (the push returned `ErrArgument`).
+  uint64_t too_far_ahead;
 } AuvnavStats;
 
 // One row of `imu.csv`: specific force (m/s^2) and body rates (rad/s), body frame.

@@ -288,6 +288,7 @@ pub unsafe extern "C" fn auvnav_stats(
             late_applied: s.late_applied,
             late_dropped: s.late_dropped,
             nonfinite: s.nonfinite,
+            too_far_ahead: s.too_far_ahead,
         };
         Ok(AuvnavStatus::Ok)
     })

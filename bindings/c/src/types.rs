@@ -264,4 +264,7 @@ pub struct AuvnavStats {
     pub late_dropped: u64,
     /// Samples with a non-finite number, not used.
     pub nonfinite: u64,
+    /// Samples more than `max_ahead_s` (60 s) past the filter's time, refused
+    /// (the push returned `ErrArgument`).
+    pub too_far_ahead: u64,
 }

@@ -105,12 +105,17 @@ int main(int argc, char **argv) {
     CHECK(mentions("older than the filter's time"));
     STATUS(auvnav_push_depth(nav, &depth_late), AUVNAV_STATUS_LATE_APPLIED);
     STATUS(auvnav_push_depth(nav, &depth_stale), AUVNAV_STATUS_LATE_DROPPED);
+    /* A far-future timestamp: refused (nothing sized from it), counted. */
+    AuvnavImu imu_far = {1.0e15, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0};
+    STATUS(auvnav_push_imu(nav, &imu_far), AUVNAV_STATUS_ERR_ARGUMENT);
+    CHECK(mentions("max_ahead_s"));
     STATUS(auvnav_push_imu(nav, NULL), AUVNAV_STATUS_ERR_NULL);
     STATUS(auvnav_push_imu(NULL, &imu1), AUVNAV_STATUS_ERR_NULL);
 
     AuvnavStats st;
     STATUS(auvnav_stats(nav, &st), AUVNAV_STATUS_OK);
-    CHECK(st.pushed == 8 && st.nonfinite == 3 && st.late_dropped == 2 && st.late_applied == 1);
+    CHECK(st.pushed == 9 && st.nonfinite == 3 && st.late_dropped == 2 && st.late_applied == 1);
+    CHECK(st.too_far_ahead == 1);
     CHECK(st.imu_samples == 2);
     STATUS(auvnav_time(nav, &t), AUVNAV_STATUS_OK);
     CHECK(fabs(t - (t0 + 0.02)) < 1e-12);

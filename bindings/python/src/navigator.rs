@@ -171,7 +171,7 @@ impl PyNavigator {
     }
 
     /// The counters: "navigator" (pushed, imu_samples, measurements,
-    /// late_applied, late_dropped, nonfinite) and "filter" (per-sensor
+    /// late_applied, late_dropped, nonfinite, too_far_ahead) and "filter" (per-sensor
     /// accepted/rejected/skipped/resets, predictions, covariance recoveries,
     /// ...).
     fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {

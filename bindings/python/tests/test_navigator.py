@@ -97,6 +97,11 @@ def test_push_reports_bad_and_late_samples(quick_log):
         nav.push("dvl", [1.0, 2.0])
     with pytest.raises(ValueError, match="gps.sat"):
         nav.push("gps", [t0 + 0.03, 1.5, 0.0, 0.0, 0.0, 2.0e7])
+    # a far-future timestamp is refused (nothing is sized from it) and counted
+    with pytest.raises(ValueError, match="imu.t.*max_ahead_s"):
+        nav.push("imu", [1e15, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0])
+    assert nav.stats()["navigator"]["too_far_ahead"] == 1
+    assert nav.time == pytest.approx(t0 + 0.02)
 
 
 def test_estimate_dict(quick_log):
