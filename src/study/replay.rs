@@ -59,6 +59,10 @@ pub struct Replayer {
     flushed: bool,
     imu_samples: usize,
     last: Option<SensorSample>,
+    /// Index in `imu.csv`'s rows of the first IMU sample replayed.
+    imu_first_row: usize,
+    /// IMU samples pushed so far.
+    imu_pushed: usize,
 }
 
 impl Replayer {
@@ -73,14 +77,21 @@ impl Replayer {
             .iter()
             .filter(|s| matches!(s, SensorSample::Imu(_)))
             .count();
+        let t0 = nav.time();
+        let imu_first_row = log
+            .imu
+            .as_ref()
+            .map_or(0, |rows| rows.iter().filter(|r| r.t < t0).count());
         Ok(Replayer {
             samples,
             next: 0,
             period: 1.0 / output_rate_hz,
-            next_out: nav.time(),
+            next_out: t0,
             flushed: false,
             imu_samples,
             last: None,
+            imu_first_row,
+            imu_pushed: 0,
         })
     }
 
@@ -92,7 +103,11 @@ impl Replayer {
             self.next += 1;
             self.last = Some(s);
             let is_imu = matches!(s, SensorSample::Imu(_));
-            nav.push(s)?;
+            let pushed = nav.push(s);
+            if is_imu {
+                self.imu_pushed += 1;
+            }
+            pushed.map_err(|e| self.at_imu_row(e, is_imu))?;
             if is_imu && nav.time() >= self.next_out - 1e-9 {
                 let p = self.period;
                 self.next_out += p * ((nav.time() - self.next_out) / p + 1.0).floor().max(1.0);
@@ -104,6 +119,23 @@ impl Replayer {
             self.flushed = true;
         }
         Ok(false)
+    }
+
+    /// An IMU-gap error raised by pushing an IMU sample, with the `imu.csv`
+    /// line of that sample (the header is line 1; counted over the rows
+    /// read, so rows dropped by `--skip-bad-rows` shift it); other errors
+    /// as they are.
+    fn at_imu_row(&self, e: Error, is_imu: bool) -> Error {
+        match e {
+            Error::Param { name, message } if is_imu && name.starts_with("imu_gap") => {
+                let line = self.imu_first_row + self.imu_pushed + 1;
+                Error::Param {
+                    name,
+                    message: format!("imu.csv line {line}: {message}"),
+                }
+            }
+            other => other,
+        }
     }
 
     /// Samples pushed so far and in all.
