@@ -94,11 +94,7 @@ impl Filter for BatchFilter {
         self.b.get_mut().unwrap().predict_batch(imu)
     }
     fn update(&mut self, m: &Measurement<'_>) -> auvnav::Result<UpdateOutcome> {
-        let sensor = m.sensor();
-        Ok(match self.b.get_mut().unwrap().update(m)? {
-            None => UpdateOutcome::Accepted { sensor, nis: None },
-            Some(reason) => UpdateOutcome::Skipped { sensor, reason },
-        })
+        self.b.get_mut().unwrap().update(m)
     }
     fn estimate(&self) -> Estimate {
         let v = self.b.lock().unwrap().estimates().expect("read-back");

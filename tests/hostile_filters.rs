@@ -236,7 +236,13 @@ fn an_imu_gap_is_propagated_across_or_refused() {
     }
     // through the replay `auvnav run` uses, the error names imu.csv's line
     // of the sample after the gap (header = line 1, so row index + 2)
-    let after = log.imu.as_ref().unwrap().iter().position(|r| r.t >= 105.0).unwrap();
+    let after = log
+        .imu
+        .as_ref()
+        .unwrap()
+        .iter()
+        .position(|r| r.t >= 105.0)
+        .unwrap();
     let mut spec = auvnav::study::cli::RunArgs::new("eskf").to_spec().unwrap();
     spec.config = tight;
     let err = auvnav::study::run::run_log(&log, &spec, |_, _| {})
@@ -244,7 +250,10 @@ fn an_imu_gap_is_propagated_across_or_refused() {
         .expect_err("refused through the replay too");
     let msg = err.to_string();
     let line = format!("imu.csv line {}:", after + 2);
-    assert!(msg.contains(&line) && msg.contains("imu_gap.max_s"), "{msg}");
+    assert!(
+        msg.contains(&line) && msg.contains("imu_gap.max_s"),
+        "{msg}"
+    );
 }
 
 /// Drive two navigators with `rest`, asking for estimates every 10

@@ -252,7 +252,9 @@ fn far_future_samples_are_refused_and_change_nothing() {
             max_ahead_s: bad,
             ..NavigatorConfig::default()
         };
-        let e = Navigator::new(filter("ekf", &cfg), c).err().expect("refused");
+        let e = Navigator::new(filter("ekf", &cfg), c)
+            .err()
+            .expect("refused");
         assert!(e.to_string().contains("max_ahead_s"), "{e}");
     }
 }

@@ -246,7 +246,10 @@ impl Navigator {
         if !(cfg.max_ahead_s > 0.0 && cfg.max_ahead_s <= MAX_AHEAD_LIMIT_S) {
             return Err(Error::param(
                 "max_ahead_s",
-                format!("got {}; expected 0 < max_ahead_s <= {MAX_AHEAD_LIMIT_S} (s)", cfg.max_ahead_s),
+                format!(
+                    "got {}; expected 0 < max_ahead_s <= {MAX_AHEAD_LIMIT_S} (s)",
+                    cfg.max_ahead_s
+                ),
             ));
         }
         Ok(Navigator {

@@ -269,10 +269,11 @@ fn update_members(batch: &mut GpuParticleBatch, ms: &[Measurement<'_>]) -> Resul
             format!("run {b}'s {sensor} sample at t = {} is not finite while others are; batched runs move in lockstep", ms[b].t()),
         ));
     } else {
-        match batch.update_each(ms)? {
-            None => UpdateOutcome::Accepted { sensor, nis: None },
-            Some(reason) => UpdateOutcome::Skipped { sensor, reason },
+        let outcomes = batch.update_each(ms)?;
+        for (s, o) in batch.member_stats_mut().iter_mut().zip(&outcomes) {
+            s.record(o);
         }
+        return Ok(());
     };
     for s in batch.member_stats_mut() {
         s.record(&outcome);

@@ -26,9 +26,10 @@ use super::core::ParticleCore;
 use crate::backend::cpu::inject::Pinned;
 use crate::backend::cpu::kf::{sym, LP};
 use crate::backend::cpu::store::IP;
-use crate::filter::api::{SensorKind, UpdateOutcome};
+use crate::filter::api::{FilterStats, SensorKind, UpdateOutcome};
+use crate::filter::config::FilterConfig;
 use crate::filter::kalman::chi2::gate_threshold;
-use crate::filter::kalman::glitch::{mahalanobis2, FixTest, Verdict};
+use crate::filter::kalman::glitch::{mahalanobis2, FixTest, GlitchState, Verdict};
 
 /// True for the sensors the glitch logic watches.
 pub fn is_gps(sensor: SensorKind) -> bool {
@@ -62,9 +63,28 @@ pub fn position_moments(core: &ParticleCore) -> (Vector3<f64>, Matrix3<f64>) {
     (m, cov)
 }
 
-/// The fix a pinned position stands for, against the population.
-fn fix_test(core: &ParticleCore, mean: &[f32; 3], sigma: &[f32; 3]) -> FixTest {
-    let (m, c) = position_moments(core);
+/// What the glitch logic needs of a filter, whichever engine holds its
+/// population: the config, the time, the tracker, the counters and the
+/// position reference a reset moves.
+pub struct GateState<'a> {
+    /// The filter's parameters (`[gates]`, `[gps_glitch]`).
+    pub cfg: &'a FilterConfig,
+    /// The filter's name, for the notes.
+    pub kind: &'a str,
+    /// The filter's time (s).
+    pub t: f64,
+    /// The glitch tracker.
+    pub glitch: &'a mut GlitchState,
+    /// The filter's counters (notes).
+    pub stats: &'a mut FilterStats,
+    /// The position reference (m, NED) a reset shifts.
+    pub p_ref: &'a mut Vector3<f64>,
+}
+
+/// The fix a pinned position stands for, against the population's position
+/// moments `(m, C)` (offsets from `p_ref`, m, NED).
+fn fix_test(moments: &(Vector3<f64>, Matrix3<f64>), mean: &[f32; 3], sigma: &[f32; 3]) -> FixTest {
+    let (m, c) = moments;
     let z = Vector3::from(mean.map(f64::from));
     let r = Matrix3::from_diagonal(&Vector3::from(sigma.map(|s| f64::from(s) * f64::from(s))));
     FixTest {
@@ -82,20 +102,44 @@ pub fn gate(
     sensor: SensorKind,
     pin: Option<&Pinned>,
 ) -> Option<UpdateOutcome> {
+    if !matches!(pin, Some(Pinned::Position { .. })) {
+        return None;
+    }
+    let moments = position_moments(core);
+    let cfg = core.setup.cfg;
+    let mut st = GateState {
+        cfg: &cfg,
+        kind: core.kind.name(),
+        t: core.t,
+        glitch: &mut core.glitch,
+        stats: &mut core.stats,
+        p_ref: &mut core.p_ref,
+    };
+    gate_on_moments(&mut st, sensor, pin, &moments)
+}
+
+/// [`gate`] on given position moments (the GPU engine reads them back):
+/// `None` to weigh the measurement, otherwise its outcome.
+pub fn gate_on_moments(
+    st: &mut GateState<'_>,
+    sensor: SensorKind,
+    pin: Option<&Pinned>,
+    moments: &(Vector3<f64>, Matrix3<f64>),
+) -> Option<UpdateOutcome> {
     let Some(Pinned::Position { mean, sigma }) = pin else {
         return None;
     };
-    let threshold = gate_threshold(core.setup.cfg.gates.sigmas(sensor), 3);
+    let threshold = gate_threshold(st.cfg.gates.sigmas(sensor), 3);
     if !threshold.is_finite() {
         return None;
     }
-    let fix = fix_test(core, mean, sigma);
+    let fix = fix_test(moments, mean, sigma);
     let nis = mahalanobis2(&fix.d, &fix.s);
     if nis <= threshold {
-        core.glitch.accepted();
+        st.glitch.accepted();
         return None;
     }
-    Some(rejected(core, sensor, &fix, nis, threshold))
+    Some(rejected(st, sensor, &fix, nis, threshold))
 }
 
 /// A GPS measurement the Rao-Blackwellised filter's gate rejected: the
@@ -109,8 +153,17 @@ pub fn rbpf_rejected(
 ) -> UpdateOutcome {
     match pin {
         Some(Pinned::Position { mean, sigma }) => {
-            let fix = fix_test(core, mean, sigma);
-            rejected(core, sensor, &fix, nis, threshold)
+            let fix = fix_test(&position_moments(core), mean, sigma);
+            let cfg = core.setup.cfg;
+            let mut st = GateState {
+                cfg: &cfg,
+                kind: core.kind.name(),
+                t: core.t,
+                glitch: &mut core.glitch,
+                stats: &mut core.stats,
+                p_ref: &mut core.p_ref,
+            };
+            rejected(&mut st, sensor, &fix, nis, threshold)
         }
         _ => UpdateOutcome::Rejected {
             sensor,
@@ -121,22 +174,22 @@ pub fn rbpf_rejected(
 }
 
 fn rejected(
-    core: &mut ParticleCore,
+    st: &mut GateState<'_>,
     sensor: SensorKind,
     fix: &FixTest,
     nis: f64,
     threshold: f64,
 ) -> UpdateOutcome {
-    let cfg = core.setup.cfg;
-    let t = core.t;
+    let cfg = st.cfg;
+    let t = st.t;
     let after = cfg.gates.reset_after(sensor);
     let gate3 = gate_threshold(cfg.gates.sigmas(sensor), 3);
-    let verdict = core.glitch.rejected(t, fix, &cfg.gps_glitch, after, gate3);
+    let verdict = st.glitch.rejected(t, fix, &cfg.gps_glitch, after, gate3);
     match verdict {
         Verdict::Reject => {
-            core.stats.note(format!(
+            st.stats.note(format!(
                 "{}: {sensor} at t = {t} rejected (NIS {nis:.3e} > {threshold:.1})",
-                core.kind
+                st.kind
             ));
             UpdateOutcome::Rejected {
                 sensor,
@@ -146,21 +199,21 @@ fn rejected(
         }
         Verdict::Reset(mean) => {
             let shift = Vector3::from(mean);
-            core.p_ref += shift;
-            core.glitch.record_reset(t, shift, &cfg.gps_glitch);
-            core.stats.note(format!(
+            *st.p_ref += shift;
+            st.glitch.record_reset(t, shift, &cfg.gps_glitch);
+            st.stats.note(format!(
                 "{}: {sensor} at t = {t}: fixes rejected over the reset window agree with each other: \
                  the cloud moved onto them by {:.2} m",
-                core.kind,
+                st.kind,
                 shift.norm()
             ));
             UpdateOutcome::Reset { sensor }
         }
         Verdict::Undo(shift) => {
-            core.p_ref -= Vector3::from(shift);
-            core.stats.note(format!(
+            *st.p_ref -= Vector3::from(shift);
+            st.stats.note(format!(
                 "{}: {sensor} at t = {t}: fixes agree with the track before the latest reset: reset undone",
-                core.kind
+                st.kind
             ));
             UpdateOutcome::Reset { sensor }
         }

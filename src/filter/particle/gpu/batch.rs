@@ -38,8 +38,9 @@
 //! systematic, stratified or multinomial resampling. The other filters and
 //! schemes return an error saying so.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
+use super::gate::position_moments_of;
 use super::mapr::{MaprBindings, MaprPlan};
 use super::readback::estimate_of;
 pub use super::readback::{DebugState, DeviceCounters};
@@ -57,9 +58,10 @@ use crate::backend::gpu::scan::Scan;
 use crate::backend::gpu::weight::Weight;
 use crate::backend::gpu::{AdapterReport, TransferCounts};
 use crate::backend::streams;
-use crate::filter::api::{Estimate, FilterStats, Measurement};
+use crate::filter::api::{Estimate, FilterStats, Measurement, UpdateOutcome};
 use crate::filter::config::FilterConfig;
 use crate::filter::init::InitialState;
+use crate::filter::kalman::glitch::GlitchState;
 use crate::filter::particle::config::{ParticleConfig, ParticleKind, ResamplePolicy};
 use crate::filter::particle::core::{ParticleCore, UPDATE_STEPS};
 use crate::filter::particle::setup::ParticleSetup;
@@ -87,9 +89,9 @@ struct Side {
 pub struct GpuParticleBatch {
     ctx: &'static GpuContext,
     k: &'static Kernels,
-    kind: ParticleKind,
+    pub(super) kind: ParticleKind,
     pcfg: ParticleConfig,
-    setup: ParticleSetup,
+    pub(super) setup: ParticleSetup,
     filters: u32,
     n: u32,
     nx: u32,
@@ -112,14 +114,16 @@ pub struct GpuParticleBatch {
     out: GpuBuffer,
     shift_pending: bool,
     roughening: bool,
-    p_ref: Vec<Vector3<f64>>,
-    t: f64,
+    pub(super) p_ref: Vec<Vector3<f64>>,
+    pub(super) t: f64,
     step: u32,
+    /// Each member's GPS glitch tracker ([`super::gate`]).
+    pub(super) glitch: Vec<GlitchState>,
     /// Queued IMU steps, one batch per member (all of equal length).
     pending: Vec<Vec<ImuStep>>,
     /// True while every member's queued steps are the same (uploaded once).
     pending_shared: bool,
-    stats: Vec<FilterStats>,
+    pub(super) stats: Vec<FilterStats>,
     device: Vec<DeviceCounters>,
 }
 
@@ -203,6 +207,12 @@ impl GpuParticleBatch {
                 "{} resampling in the GPU filter",
                 pcfg.resampling
             )));
+        }
+        if fcfg.gates.particle_depth {
+            return Err(Error::param(
+                "gates.particle_depth",
+                "the particle depth gate is not on the GPU yet; set it to false or use --backend cpu",
+            ));
         }
         if filters == 0 {
             return Err(Error::param("filters", "need at least one filter"));
@@ -416,6 +426,7 @@ impl GpuParticleBatch {
             p_ref,
             t: init.t,
             step: 0,
+            glitch: vec![GlitchState::default(); filters as usize],
             pending: vec![Vec::new(); filters as usize],
             pending_shared: true,
             stats: vec![FilterStats::default(); filters as usize],
@@ -576,20 +587,23 @@ impl GpuParticleBatch {
     }
 
     /// Apply one measurement to every filter: one command buffer, one
-    /// submission, no wait. `Ok(None)` when applied; `Ok(Some(reason))`
-    /// when skipped (the sensor's section is missing, too few satellites).
-    pub fn update(&mut self, m: &Measurement<'_>) -> Result<Option<String>> {
+    /// submission, no wait. The outcome of member 0: accepted, skipped
+    /// (the sensor's section is missing, too few satellites), or rejected
+    /// or reset by the GPS gate ([`super::gate`]).
+    pub fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {
         let all = vec![*m; self.filters as usize];
-        self.update_each(&all)
+        let mut v = self.update_each(&all)?;
+        Ok(v.swap_remove(0))
     }
 
     /// Apply measurement `ms[b]` to member `b`, every member at once (one
-    /// submission, no wait). The measurements must be of one sensor, and
-    /// the members must agree on skipping it (`Ok(Some(reason))`: every
-    /// member skipped it): a measurement some members can use and others
-    /// cannot is an error, nothing applied, since batched members move in
-    /// lockstep.
-    pub fn update_each(&mut self, ms: &[Measurement<'_>]) -> Result<Option<String>> {
+    /// submission, no wait); each member's outcome. The measurements must
+    /// be of one sensor, and the members must agree on skipping it (every
+    /// member `Skipped`) and on the GPS gate (every member weighs it, or
+    /// every member rejects or resets): a measurement some members use and
+    /// others do not is an error, nothing applied, since batched members
+    /// move in lockstep.
+    pub fn update_each(&mut self, ms: &[Measurement<'_>]) -> Result<Vec<UpdateOutcome>> {
         if ms.len() != self.filters as usize {
             return Err(Error::param(
                 "measurement",
@@ -624,7 +638,10 @@ impl GpuParticleBatch {
         }
         if let Some((b, reason)) = skipped.first() {
             if skipped.len() == ms.len() {
-                return Ok(Some(reason.clone()));
+                return Ok(skipped
+                    .into_iter()
+                    .map(|(_, reason)| UpdateOutcome::Skipped { sensor, reason })
+                    .collect());
             }
             return Err(Error::param(
                 "measurement",
@@ -634,6 +651,10 @@ impl GpuParticleBatch {
                 ),
             ));
         }
+        if let Some(outcomes) = self.gate_members(sensor, &pins)? {
+            return Ok(outcomes);
+        }
+        let accepted = vec![UpdateOutcome::Accepted { sensor, nis: None }; ms.len()];
         let (ctx, k) = (self.ctx, self.k);
         let base = self.step;
         let mut rec = ctx.recorder();
@@ -650,7 +671,7 @@ impl GpuParticleBatch {
             ctx.submit(rec)?;
             self.current = other;
             self.step = base.wrapping_add(UPDATE_STEPS);
-            return Ok(None);
+            return Ok(accepted);
         }
         // Step values as the CPU takes them: resample base + 1, roughening
         // base + 2 (when configured), the floor re-spread next.
@@ -670,7 +691,7 @@ impl GpuParticleBatch {
         ctx.submit(rec)?;
         self.current = other;
         self.step = base.wrapping_add(UPDATE_STEPS);
-        Ok(None)
+        Ok(accepted)
     }
 
     /// MAPR's update after `decide` (see [`MaprPlan`]): the full
@@ -704,21 +725,54 @@ impl GpuParticleBatch {
         self.normalize.record(ctx, k, rec)
     }
 
+    /// Records the propagation of the queued IMU steps, then each member's
+    /// weight sum and component moments, copied to the front of `out`
+    /// (means, then covariance pairs); their word counts.
+    fn record_moments(
+        &mut self,
+        rec: &mut crate::backend::gpu::context::Recorder,
+    ) -> Result<(u64, u64)> {
+        let (ctx, k) = (self.ctx, self.k);
+        self.record_pending(rec)?;
+        self.wsum.record(ctx, k, rec)?;
+        let side = &self.sides[self.current];
+        side.moments.record(ctx, k, rec)?;
+        let (b, d) = (u64::from(self.filters), u64::from(self.nx));
+        let (m_w, c_w) = (d * b, d * (d + 1) / 2 * b);
+        ctx.copy(rec, side.moments.means(), 0, &self.out, 0, m_w * 4)?;
+        ctx.copy(rec, side.moments.cov(), 0, &self.out, m_w * 4, c_w * 4)?;
+        Ok((m_w, c_w))
+    }
+
+    /// Each member's position moments, offsets from its position reference
+    /// (one round trip; the reference is not moved): what the GPS gate
+    /// tests a fix against.
+    pub(super) fn position_moments(&mut self) -> Result<Vec<(Vector3<f64>, Matrix3<f64>)>> {
+        let ctx = self.ctx;
+        let mut rec = ctx.recorder();
+        let (m_w, c_w) = self.record_moments(&mut rec)?;
+        let words: Vec<f32> = ctx.submit_and_read(rec, &self.out, 0, m_w + c_w)?;
+        let (means, cov) = words.split_at(m_w as usize);
+        let (b, d) = (self.filters as usize, self.nx as usize);
+        let pairs = d * (d + 1) / 2;
+        Ok((0..b)
+            .map(|f| {
+                let mean: Vec<f32> = (0..d).map(|c| means[c * b + f]).collect();
+                let cv: Vec<f32> = (0..pairs).map(|q| cov[q * b + f]).collect();
+                position_moments_of(d, IP, &mean, &cv)
+            })
+            .collect())
+    }
+
     /// The estimate of every filter (one submission, one round trip): the
     /// queued IMU steps are propagated first. Then each filter's position
     /// reference moves to its mean (see the module docs).
     pub fn estimates(&mut self) -> Result<Vec<Estimate>> {
-        let (ctx, k) = (self.ctx, self.k);
+        let ctx = self.ctx;
         let mut rec = ctx.recorder();
-        self.record_pending(&mut rec)?;
-        self.wsum.record(ctx, k, &mut rec)?;
-        let side = &self.sides[self.current];
-        side.moments.record(ctx, k, &mut rec)?;
+        let (m_w, c_w) = self.record_moments(&mut rec)?;
         let (b, d) = (u64::from(self.filters), u64::from(self.nx));
         let pairs = d * (d + 1) / 2;
-        let (m_w, c_w) = (d * b, pairs * b);
-        ctx.copy(&mut rec, side.moments.means(), 0, &self.out, 0, m_w * 4)?;
-        ctx.copy(&mut rec, side.moments.cov(), 0, &self.out, m_w * 4, c_w * 4)?;
         ctx.copy(
             &mut rec,
             &self.control,

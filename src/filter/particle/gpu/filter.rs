@@ -93,6 +93,14 @@ impl Filter for GpuParticleFilter {
         r
     }
 
+    /// Across an IMU gap, with `[imu_gap]`'s extra process noise (as the
+    /// CPU filter).
+    fn predict_across(&mut self, imu: &[(ImuRow, f64)], from: f64, to: f64) -> Result<()> {
+        let r = self.batch_mut()?.predict_across(imu, from, to);
+        self.sync_stats()?;
+        r
+    }
+
     fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {
         let sensor = m.sensor();
         let outcome = {
@@ -113,10 +121,7 @@ impl Filter for GpuParticleFilter {
                     reason: "non-finite sample".into(),
                 }
             } else {
-                match b.update(m)? {
-                    None => UpdateOutcome::Accepted { sensor, nis: None },
-                    Some(reason) => UpdateOutcome::Skipped { sensor, reason },
-                }
+                b.update(m)?
             }
         };
         let b = self.batch_mut()?;

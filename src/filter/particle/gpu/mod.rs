@@ -4,6 +4,7 @@
 
 pub mod batch;
 pub mod filter;
+pub mod gate;
 pub mod mapr;
 pub mod readback;
 
