@@ -17,7 +17,7 @@ use auvnav::backend::gpu::gpu_or_skip;
 use auvnav::filter::api::{Estimate, Filter, SensorKind, SensorSample};
 use auvnav::filter::navigator::{Navigator, NavigatorConfig};
 use auvnav::filter::particle::{GpuParticleFilter, ParticleConfig, ParticleFilter, ParticleKind};
-use auvnav::filter::FilterConfig;
+use auvnav::filter::{FilterConfig, Snapshot};
 use auvnav::log::MissionLog;
 use nalgebra::Vector3;
 use particle_util::{init_from_truth, mission, samples};
@@ -161,5 +161,78 @@ fn gpu_filters_gate_the_glitch_and_cross_the_gap_as_the_cpu() {
             after > 1e-2,
             "{kind}: the gap noise changed nothing ({after} m)"
         );
+    }
+}
+
+/// A GPU filter's snapshot (through JSON) in the middle of a rejected
+/// glitch (t = 12 s: a run of rejected fixes under way, IMU steps queued)
+/// and just after the IMU gap (t = 45.5 s), restored into a fresh GPU
+/// filter: the next 4 s give equal estimates, bit for bit, and
+/// byte-identical snapshots; a GPU snapshot does not restore a CPU filter.
+#[test]
+fn gpu_snapshots_after_a_fault_restore_byte_identically() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    if gpu_or_skip().is_none() {
+        return;
+    }
+    let log = faulted();
+    let cfg = FilterConfig::default();
+    for kind in [ParticleKind::Bootstrap, ParticleKind::Mapr] {
+        for t_snap in [12.0, 45.5] {
+            let (cpu, gpu) = pair(kind, &log, &cfg);
+            let t0 = gpu.time();
+            let (first, rest): (Vec<SensorSample>, Vec<SensorSample>) = samples(&log, t0)
+                .into_iter()
+                .filter(|s| s.t() <= t_snap + 4.0)
+                .partition(|s| s.t() <= t_snap);
+            let mut a = Navigator::new(gpu, NavigatorConfig::default()).unwrap();
+            for (k, s) in first.into_iter().enumerate() {
+                a.push(s).unwrap();
+                if k % 10 == 9 {
+                    a.estimate();
+                }
+            }
+            let text = a.snapshot().unwrap().to_json().unwrap();
+            if t_snap < 20.0 {
+                assert!(
+                    text.contains("glitch"),
+                    "{kind}: no glitch run at {t_snap} s"
+                );
+            }
+            let (_, fresh) = pair(kind, &log, &cfg);
+            let mut b = Navigator::new(fresh, NavigatorConfig::default()).unwrap();
+            let snap = Snapshot::from_json(&text).unwrap();
+            b.restore(&snap).unwrap();
+            assert!(
+                b.snapshot().unwrap().to_json().unwrap() == text,
+                "{kind}: the restored snapshot differs at {t_snap} s"
+            );
+            for (k, s) in rest.iter().enumerate() {
+                a.push(*s).unwrap();
+                b.push(*s).unwrap();
+                if k % 10 == 9 {
+                    assert_eq!(
+                        a.estimate(),
+                        b.estimate(),
+                        "{kind}: diverged at t = {}",
+                        s.t()
+                    );
+                }
+            }
+            a.flush().unwrap();
+            b.flush().unwrap();
+            assert_eq!(a.estimate(), b.estimate(), "{kind}: final estimates");
+            assert!(
+                a.snapshot().unwrap().to_json().unwrap()
+                    == b.snapshot().unwrap().to_json().unwrap(),
+                "{kind}: the snapshots differ after resuming from {t_snap} s"
+            );
+            // a GPU snapshot is refused by the CPU twin, naming both kinds
+            let mut c = Navigator::new(cpu, NavigatorConfig::default()).unwrap();
+            let err = c
+                .restore(&snap)
+                .expect_err("a GPU snapshot into a CPU filter");
+            assert!(err.to_string().contains("@gpu"), "{err}");
+        }
     }
 }

@@ -7,7 +7,10 @@
 
 use std::sync::Mutex;
 
+use serde::{Deserialize, Serialize};
+
 use super::batch::GpuParticleBatch;
+use super::snapshot::BatchState;
 use crate::filter::api::{Estimate, Filter, FilterStats, Measurement, Snapshot, UpdateOutcome};
 use crate::filter::config::FilterConfig;
 use crate::filter::init::InitialState;
@@ -164,18 +167,36 @@ impl Filter for GpuParticleFilter {
         Some(c.particle_stats(last.and_then(|e| e.ess)))
     }
 
+    /// The whole state: the batch's device buffers and bookkeeping
+    /// ([`super::snapshot`]), the clock, the counters and the last
+    /// estimate; kind `<filter>@gpu` (a CPU snapshot does not restore a GPU
+    /// filter, nor the reverse: their populations are the same only to
+    /// rounding where README says so).
     fn snapshot(&self) -> Result<Snapshot> {
-        Err(Error::param(
-            "snapshot",
-            "snapshots of the GPU particle filter are not supported yet; use --backend cpu",
-        ))
+        let batch = self.with_batch(|b| b.snapshot_state())??;
+        let last = match self.last.lock() {
+            Ok(l) => l.clone(),
+            Err(p) => p.into_inner().clone(),
+        };
+        Snapshot::new(
+            &self.snapshot_kind(),
+            SNAPSHOT_VERSION,
+            &GpuFilterState {
+                batch,
+                t: self.t,
+                stats: self.stats.clone(),
+                last,
+            },
+        )
     }
 
-    fn restore(&mut self, _s: &Snapshot) -> Result<()> {
-        Err(Error::param(
-            "snapshot",
-            "snapshots of the GPU particle filter are not supported yet; use --backend cpu",
-        ))
+    fn restore(&mut self, s: &Snapshot) -> Result<()> {
+        let st: GpuFilterState = s.payload(&self.snapshot_kind(), SNAPSHOT_VERSION)?;
+        self.batch_mut()?.restore_state(&st.batch)?;
+        self.t = st.t;
+        self.stats = st.stats;
+        *self.last.get_mut().unwrap_or_else(|p| p.into_inner()) = st.last;
+        Ok(())
     }
 
     fn fork(&self) -> Result<Box<dyn Filter>> {
@@ -183,6 +204,23 @@ impl Filter for GpuParticleFilter {
             "fork",
             "the GPU particle filter cannot be forked (its state is on the device)",
         ))
+    }
+}
+
+/// The payload of a GPU filter's snapshot.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct GpuFilterState {
+    batch: BatchState,
+    t: f64,
+    stats: FilterStats,
+    last: Option<Estimate>,
+}
+
+const SNAPSHOT_VERSION: u32 = 1;
+
+impl GpuParticleFilter {
+    fn snapshot_kind(&self) -> String {
+        format!("{}@gpu", self.name)
     }
 }
 

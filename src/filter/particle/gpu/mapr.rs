@@ -345,6 +345,14 @@ impl MaprPlan {
         &self.counts
     }
 
+    /// Every buffer of the plan whose contents may outlive an update (the
+    /// counts, the template and the work buffers), for snapshots.
+    pub fn persistent_buffers(&self) -> Vec<&GpuBuffer> {
+        let mut v = vec![&self.template, &self.counts];
+        v.extend(self._buffers.iter());
+        v
+    }
+
     /// Uploads each filter's pinned sub-state for this update (`None`: the
     /// measurement pins nothing) and sets the update's step values
     /// (`base + 2` for the full resampling's kernel draw, `base + 3` the

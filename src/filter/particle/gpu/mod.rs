@@ -7,6 +7,7 @@ pub mod filter;
 pub mod gate;
 pub mod mapr;
 pub mod readback;
+pub mod snapshot;
 
 pub use batch::{DebugState, DeviceCounters, GpuParticleBatch};
 pub use filter::GpuParticleFilter;

@@ -8,7 +8,7 @@ use crate::filter::api::Estimate;
 use crate::filter::particle::core::ParticleStats;
 
 /// What the device counted for one filter (read back with the estimates).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct DeviceCounters {
     /// Measurement updates.
     pub updates: u32,
