@@ -19,7 +19,7 @@ use particle_util::{init_from_truth, mission, run_and_score, samples};
 const GLITCH_FILTERS: [&str; 5] = ["ekf", "eskf", "bootstrap", "mapr", "rbpf"];
 
 /// Every CPU filter (snapshot tests).
-const ALL_FILTERS: [&str; 9] = [
+const ALL_FILTERS: [&str; 11] = [
     "ekf",
     "ukf",
     "eskf",
@@ -29,6 +29,8 @@ const ALL_FILTERS: [&str; 9] = [
     "auxiliary",
     "mapr",
     "rbpf",
+    "epf",
+    "upf",
 ];
 
 /// Particles per filter: small, the tests are short.
@@ -38,6 +40,15 @@ fn build(name: &str, log: &MissionLog, cfg: &FilterConfig) -> Box<dyn Filter> {
     let init = init_from_truth(log, cfg);
     if kalman::NAMES.contains(&name) {
         return kalman::build(name, &init, &log.meta, cfg).expect("kalman filter");
+    }
+    if name == "epf" || name == "upf" {
+        // each particle runs its own Kalman filter: a few are enough here
+        let pcfg = ParticleConfig {
+            particles: 16,
+            ..cfg.particle
+        };
+        return auvnav::filter::particle::epf::build(name, &pcfg, cfg, &init, &log.meta, 7)
+            .expect("hybrid filter");
     }
     let kind: ParticleKind = name.parse().expect("particle filter name");
     let pcfg = ParticleConfig {
