@@ -13,13 +13,10 @@ use std::sync::Mutex;
 use rayon::prelude::*;
 
 use super::batch::run_batch;
-use super::montecarlo::{
-    cell_spec, noise_seed, run_cell, save_run, simulate_job, write_truth_once, Job,
-};
+use super::jobs::{cell_spec, noise_seed, run_cell, save_run, simulate_job, write_truth_once, Job};
 use super::records::CellKey;
 use super::run::BackendChoice;
 use super::spec::{StudyOptions, StudySpec};
-use crate::backend::gpu::GpuContext;
 use crate::log::MissionLog;
 use crate::sim::Scenario;
 use crate::Result;
@@ -38,10 +35,7 @@ pub(super) fn batching(opts: &StudyOptions) -> Option<usize> {
     match opts.backend {
         BackendChoice::Cpu => None,
         BackendChoice::Gpu => Some(opts.batch),
-        BackendChoice::Auto => GpuContext::shared()
-            .ok()
-            .filter(|c| !c.adapter_info().software)
-            .map(|_| opts.batch),
+        BackendChoice::Auto => super::run::auto_gpu().ok().map(|_| opts.batch),
     }
 }
 

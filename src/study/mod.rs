@@ -12,6 +12,7 @@ pub mod figures;
 #[cfg(feature = "gpu")]
 mod gpu_study;
 pub mod host;
+mod jobs;
 pub mod metrics;
 pub mod montecarlo;
 pub mod records;

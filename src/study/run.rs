@@ -234,6 +234,25 @@ pub fn build_filter(
     }
 }
 
+/// The `auto` backend rule, written once (runs and studies): the GPU
+/// context when a hardware adapter is present; otherwise why the particle
+/// filters run on the CPU (no adapter, or only the software one, on which
+/// the CPU path is faster).
+#[cfg(feature = "gpu")]
+pub fn auto_gpu() -> std::result::Result<&'static crate::backend::gpu::GpuContext, String> {
+    match crate::backend::gpu::GpuContext::shared() {
+        Err(e) => Err(format!(
+            "no GPU adapter ({e}); particle filters run on the CPU path"
+        )),
+        Ok(ctx) if ctx.adapter_info().software => Err(format!(
+            "only the software adapter {} is present; particle filters run on the \
+             CPU path (faster); --backend gpu forces it",
+            ctx.adapter_info()
+        )),
+        Ok(ctx) => Ok(ctx),
+    }
+}
+
 /// The GPU particle filter for `--backend gpu` (errors name what was
 /// tried) and `auto` (`None`, after one line on stderr, when there is no
 /// hardware adapter or the filter has no GPU path); `None` for `cpu`.
@@ -277,19 +296,9 @@ fn gpu_particle_filter(
             let f = GpuParticleFilter::new(kind, pcfg, cfg, init, meta, spec.seed)?;
             Ok(Some(built(f, ctx)))
         }
-        BackendChoice::Auto => match GpuContext::shared() {
-            Err(e) => {
-                say(format!(
-                    "no GPU adapter ({e}); particle filters run on the CPU path"
-                ));
-                Ok(None)
-            }
-            Ok(ctx) if ctx.adapter_info().software => {
-                say(format!(
-                    "only the software adapter {} is present; particle filters run on the \
-                     CPU path (faster); --backend gpu forces it",
-                    ctx.adapter_info()
-                ));
+        BackendChoice::Auto => match auto_gpu() {
+            Err(why) => {
+                say(why);
                 Ok(None)
             }
             Ok(ctx) => match GpuParticleFilter::new(kind, pcfg, cfg, init, meta, spec.seed) {
