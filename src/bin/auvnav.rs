@@ -7,12 +7,9 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
 use auvnav::bench::{parse_backends, parse_counts, run_grid, BenchOptions, TimingOptions};
-use auvnav::log::{read_estimates, MissionLog, ReadOptions};
-use auvnav::study::cli::RunArgs;
-use auvnav::study::commands::{
-    score_estimates, simulate_to_folder, write_run_folder, SimulatedLog,
-};
-use auvnav::study::run::{add_skipped_counts, missing_streams, run_log};
+use auvnav::log::{read_estimates, MissionLog};
+use auvnav::study::commands::{score_estimates, simulate_to_folder, SimulatedLog};
+use auvnav::study::run_cli::{run_command, RunCommandArgs};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Parser)]
@@ -50,24 +47,12 @@ enum Command {
         quiet: bool,
     },
     /// Replay a mission log through a filter; writes estimate.csv and summary.json.
-    Run {
-        /// The mission log folder.
-        #[arg(long)]
-        log: PathBuf,
-        #[command(flatten)]
-        options: RunArgs,
-        /// Output folder (created).
-        #[arg(long)]
-        out: PathBuf,
-        /// No progress bar.
-        #[arg(long)]
-        quiet: bool,
-        /// Skip rows that are malformed or outside their instrument's range
-        /// (counted in summary.json's `counts`, said once on stderr) instead
-        /// of stopping at the first one.
-        #[arg(long)]
-        skip_bad_rows: bool,
-    },
+    ///
+    /// With --snapshot-at T --snapshot FILE the filter's whole state at the
+    /// first output instant at or after T is written to FILE; --restore FILE
+    /// continues that run on the same log (its filter and options come from
+    /// FILE).
+    Run(auvnav::study::run_cli::RunCommandArgs),
     /// Monte Carlo study: R runs per case and filter, resumable and shardable.
     Montecarlo(auvnav::study::cli::MontecarloArgs),
     /// Merge study folders (shards), write summary.md and the figures.
@@ -136,50 +121,29 @@ fn progress(show: bool, what: &str) -> ProgressBar {
     bar
 }
 
-fn cmd_run(
-    log_dir: PathBuf,
-    options: RunArgs,
-    out: PathBuf,
-    quiet: bool,
-    skip_bad_rows: bool,
-) -> Result<()> {
-    let spec = options.to_spec()?;
-    let (log, report) = MissionLog::read_checked(&log_dir, &ReadOptions { skip_bad_rows })?;
-    if report.total_skipped() > 0 {
-        let first = report.streams.iter().find_map(|s| s.first_skipped.as_ref());
-        eprintln!(
-            "auvnav run: --skip-bad-rows: skipped {} bad row(s) of {} (the first: {})",
-            report.total_skipped(),
-            log_dir.display(),
-            first.map_or_else(String::new, |e| e.to_string())
-        );
-    }
-    let missing = missing_streams(&log);
-    if !missing.is_empty() && log.imu.as_ref().is_some_and(|r| !r.is_empty()) {
-        eprintln!(
-            "auvnav run: {} has no {}; running without {} (listed in summary.json's missing_streams)",
-            log_dir.display(),
-            missing.join(", "),
-            if missing.len() == 1 { "it" } else { "them" }
-        );
-    }
-    let bar = progress(!quiet, &spec.filter);
-    let mut result = run_log(&log, &spec, |done, total| {
+fn cmd_run(args: RunCommandArgs) -> Result<()> {
+    let bar = progress(!args.quiet, args.filter.as_deref().unwrap_or("restore"));
+    let done = run_command(&args, |done, total| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     })?;
     bar.finish_and_clear();
-    if skip_bad_rows {
-        add_skipped_counts(&mut result.summary, &report);
-    }
-    write_run_folder(&out, &result)?;
-    if !quiet {
-        let s = &result.summary;
+    if !args.quiet {
+        let s = &done.result.summary;
         let m = s.metrics.as_ref();
+        let mut what = String::new();
+        if let Some(t) = done.restored_from {
+            what.push_str(&format!(
+                " (restored from t = {t} s: the rows after it; metrics over them)"
+            ));
+        }
+        if let (Some(t), Some(f)) = (done.snapshot, &args.snapshot) {
+            what.push_str(&format!(" (snapshot at t = {} s in {})", t.t, f.display()));
+        }
         eprintln!(
-            "{} on {}: {} steps in {:.2} s ({}); submerged position RMSE {} m, final error at resurfacing {} m, surge RMSE {} m/s",
-            spec.filter,
-            log_dir.display(),
+            "{} on {}{what}: {} steps in {:.2} s ({}); submerged position RMSE {} m, final error at resurfacing {} m, surge RMSE {} m/s",
+            done.filter,
+            args.log.display(),
             s.steps.unwrap_or(0),
             s.wall_s.unwrap_or(0.0),
             s.backend.as_deref().unwrap_or("?"),
@@ -297,13 +261,7 @@ fn main() -> Result<()> {
                 );
             }
         }
-        Command::Run {
-            log,
-            options,
-            out,
-            quiet,
-            skip_bad_rows,
-        } => cmd_run(log, options, out, quiet, skip_bad_rows)?,
+        Command::Run(a) => cmd_run(a)?,
         Command::Score { log, estimate } => cmd_score(log, estimate)?,
         Command::Bench {
             filter,

@@ -17,7 +17,10 @@ pub mod montecarlo;
 pub mod records;
 pub mod replay;
 pub mod report;
+pub mod resume;
 pub mod run;
+pub mod run_cli;
+pub mod snapshot;
 pub mod spec;
 pub mod summary;
 

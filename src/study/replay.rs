@@ -2,7 +2,10 @@
 //! the streams merged by time and pushed sample by sample, the estimate read
 //! at the output rate.
 
+use std::collections::BTreeMap;
 use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
 
 use crate::filter::{Estimate, Navigator, SensorSample};
 use crate::log::number::f64_to_string;
@@ -52,6 +55,8 @@ pub struct ReplayOutput {
 /// over it.
 #[derive(Debug, Clone)]
 pub struct Replayer {
+    t0: f64,
+    before: BTreeMap<String, usize>,
     samples: Vec<SensorSample>,
     next: usize,
     period: f64,
@@ -67,21 +72,76 @@ impl Replayer {
     /// (`0 < output_rate_hz <=` [`crate::log::MAX_OUTPUT_RATE_HZ`]; the
     /// error names `rate`, the option's name).
     pub fn new(nav: &Navigator, log: &MissionLog, output_rate_hz: f64) -> Result<Replayer> {
+        Self::starting_at(log, nav.time(), output_rate_hz)
+    }
+
+    /// The replay of every sample of `log` from time `t0` (s) on, the first
+    /// output instant at `t0`.
+    fn starting_at(log: &MissionLog, t0: f64, output_rate_hz: f64) -> Result<Replayer> {
         check_output_rate("rate", output_rate_hz)?;
-        let samples = merged_samples(log, nav.time());
+        let samples = merged_samples(log, t0);
         let imu_samples = samples
             .iter()
             .filter(|s| matches!(s, SensorSample::Imu(_)))
             .count();
         Ok(Replayer {
+            t0,
+            before: rows_before(log, t0),
             samples,
             next: 0,
             period: 1.0 / output_rate_hz,
-            next_out: nav.time(),
+            next_out: t0,
             flushed: false,
             imu_samples,
             last: None,
         })
+    }
+
+    /// Where the replay stands, to resume it later with [`Replayer::resume`].
+    pub fn position(&self) -> ReplayPosition {
+        ReplayPosition {
+            t0: self.t0,
+            pushed: self.next,
+            next_rows: self.next_rows(self.next),
+            next_output_t: self.next_out,
+        }
+    }
+
+    /// For each stream file of the log, the index of the data row that
+    /// comes after the first `pushed` merged samples.
+    fn next_rows(&self, pushed: usize) -> BTreeMap<String, usize> {
+        let mut rows = self.before.clone();
+        for s in &self.samples[..pushed.min(self.samples.len())] {
+            *rows.entry(stream_file(s).to_string()).or_insert(0) += 1;
+        }
+        rows
+    }
+
+    /// The replay of `log` resumed at `pos` (taken by [`Replayer::position`]
+    /// on the same log at the same rate). An error, saying what differs,
+    /// when the log's streams do not have the rows `pos` expects next.
+    pub fn resume(log: &MissionLog, output_rate_hz: f64, pos: &ReplayPosition) -> Result<Replayer> {
+        let mut r = Self::starting_at(log, pos.t0, output_rate_hz)?;
+        if pos.pushed > r.samples.len() || r.next_rows(pos.pushed) != pos.next_rows {
+            return Err(Error::Other(format!(
+                "the replay position does not fit this log: it expects the next rows {:?} after \
+                 {} samples from t = {} s; this log has {} samples from there",
+                pos.next_rows,
+                pos.pushed,
+                f64_to_string(pos.t0),
+                r.samples.len()
+            )));
+        }
+        if !pos.next_output_t.is_finite() {
+            return Err(Error::Other(format!(
+                "the replay position's next output instant is {}; expected a finite time",
+                pos.next_output_t
+            )));
+        }
+        r.next = pos.pushed;
+        r.next_out = pos.next_output_t;
+        r.last = pos.pushed.checked_sub(1).map(|i| r.samples[i]);
+        Ok(r)
     }
 
     /// Push samples until an estimate is due (`Ok(true)`: read it now, at
@@ -146,6 +206,41 @@ impl Replayer {
             f64_to_string(est.t)
         )))
     }
+}
+
+/// Where a [`Replayer`] stands: what resumes it on the same log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplayPosition {
+    /// The time the replay started from (s): the navigator's initial time;
+    /// rows before it are not replayed.
+    pub t0: f64,
+    /// Merged samples pushed so far.
+    pub pushed: usize,
+    /// For each stream file of the log (`imu.csv`, ...), the 0-based index
+    /// of its next data row to push.
+    pub next_rows: BTreeMap<String, usize>,
+    /// The next output instant (s, mission time).
+    pub next_output_t: f64,
+}
+
+/// For each stream file `log` has, its rows before `t0` (s), which a
+/// replay from `t0` skips.
+fn rows_before(log: &MissionLog, t0: f64) -> BTreeMap<String, usize> {
+    let mut m = BTreeMap::new();
+    macro_rules! add {
+        ($stream:expr, $file:expr) => {
+            if let Some(rows) = &$stream {
+                m.insert($file.to_string(), rows.iter().filter(|r| r.t < t0).count());
+            }
+        };
+    }
+    add!(log.imu, "imu.csv");
+    add!(log.compass, "compass.csv");
+    add!(log.dvl, "dvl.csv");
+    add!(log.gps, "gps.csv");
+    add!(log.gps_fix, "gps_fix.csv");
+    add!(log.depth, "depth.csv");
+    m
 }
 
 /// The file a sample comes from (mission-log-format.md, "Streams").

@@ -1,0 +1,457 @@
+//! `auvnav run --snapshot-at T --snapshot FILE` and `--restore FILE` (SPEC,
+//! "CLI contract"): on the quick mission, simulated once into a folder, a
+//! run that snapshots in the middle of the dive writes the same estimate
+//! rows as the plain run, and the restored run's `estimate.csv` is, byte for
+//! byte, the uninterrupted run's header and rows with `t` after the
+//! snapshot instant, for every CPU filter (through the library call `auvnav
+//! run` makes, its arguments parsed by clap), through the binary end to
+//! end, and after a rejected GPS glitch. Bad snapshot files, another log
+//! and half a flag pair are errors naming what is wrong.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+use auvnav::log::MissionLog;
+use auvnav::study::commands::simulate_to_folder;
+use auvnav::study::run_cli::{run_command, RunCommandArgs, RunOutcome};
+use clap::Parser;
+
+/// The snapshot instant asked for (s): the quick mission is submerged
+/// from about 20 s to past 250 s.
+const T_SNAP: f64 = 120.0;
+
+#[derive(Parser)]
+struct Cli {
+    #[command(flatten)]
+    run: RunCommandArgs,
+}
+
+fn tmp_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("snapshot_cli")
+}
+
+/// The quick mission, case 1, simulated once per test process.
+fn quick_log() -> &'static Path {
+    static LOG: OnceLock<PathBuf> = OnceLock::new();
+    LOG.get_or_init(|| {
+        let dir = tmp_root().join("quick");
+        let _ = fs::remove_dir_all(&dir);
+        simulate_to_folder("quick", 1, None, false, false, &dir).expect("quick simulates");
+        dir
+    })
+}
+
+/// A fresh folder for one test's outputs.
+fn work_dir(name: &str) -> PathBuf {
+    let d = tmp_root().join(name);
+    let _ = fs::remove_dir_all(&d);
+    fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// `auvnav run ARGS` through the library call the binary makes.
+fn run(args: &[&str]) -> auvnav::Result<RunOutcome> {
+    let argv = std::iter::once("run").chain(args.iter().copied());
+    let cli = Cli::try_parse_from(argv).unwrap_or_else(|e| panic!("clap: {e}"));
+    run_command(&cli.run, |_, _| {})
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+/// The rows of `full` (an estimate.csv) with `t > t_snap`, after its header.
+fn rows_after(full: &str, t_snap: f64) -> String {
+    let mut lines = full.lines();
+    let mut out = format!("{}\n", lines.next().unwrap());
+    for l in lines {
+        let t: f64 = l.split(',').next().unwrap().parse().unwrap();
+        if t > t_snap {
+            out.push_str(l);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// Run `filter` with `extra` options on `log` three ways (plain, with a
+/// snapshot at `at`, restored from that snapshot) and check: the snapshot
+/// run's estimate.csv equals the plain run's; the restored estimate.csv is
+/// the plain run's header and rows with `t` after the snapshot instant,
+/// byte for byte, the rows in between neither lost nor doubled; the
+/// restored summary scores its own rows and carries the whole run's
+/// counters. Returns the restored outcome.
+fn check_restores(name: &str, log: &Path, filter: &str, extra: &[&str], at: f64) -> RunOutcome {
+    let dir = work_dir(name);
+    let (plain, snapped, restored) = (dir.join("plain"), dir.join("snapped"), dir.join("restored"));
+    let file = dir.join("snap.json");
+    let at_s = at.to_string();
+    let base = [&["--log", p(log), "--filter", filter, "--quiet"][..], extra].concat();
+    let a = run(&[&base[..], &["--out", p(&plain)]].concat()).expect("plain run");
+    let b = run(&[
+        &base[..],
+        &[
+            "--snapshot-at",
+            &at_s,
+            "--snapshot",
+            p(&file),
+            "--out",
+            p(&snapped),
+        ],
+    ]
+    .concat())
+    .expect("run with snapshot");
+    let taken = b.snapshot.expect("a snapshot was taken");
+    let full = fs::read_to_string(plain.join("estimate.csv")).unwrap();
+    assert!(
+        fs::read_to_string(snapped.join("estimate.csv")).unwrap() == full,
+        "{filter}: taking a snapshot changed the run's estimate.csv"
+    );
+    assert!(
+        taken.t >= at && taken.t < at + 0.2,
+        "{filter}: snapshot at {}",
+        taken.t
+    );
+    assert_eq!(a.result.rows[taken.row].t, taken.t);
+    let c = run(&[
+        "--log",
+        p(log),
+        "--restore",
+        p(&file),
+        "--out",
+        p(&restored),
+        "--quiet",
+    ])
+    .unwrap_or_else(|e| panic!("{filter}: restore: {e}"));
+    assert_eq!(c.restored_from, Some(taken.t));
+    let got = fs::read_to_string(restored.join("estimate.csv")).unwrap();
+    let want = rows_after(&full, taken.t);
+    assert!(
+        got == want,
+        "{filter}: the restored estimate.csv differs from the uninterrupted rows after t = {} s \
+         ({} and {} lines)",
+        taken.t,
+        got.lines().count(),
+        want.lines().count()
+    );
+    assert_eq!(
+        c.result.rows.len(),
+        a.result.rows.len() - taken.row - 1,
+        "{filter}"
+    );
+    let (sa, sc) = (&a.result.summary, &c.result.summary);
+    assert_eq!(
+        sc.metrics.as_ref().map(|m| m.scored),
+        Some(c.result.rows.len()),
+        "{filter}: the restored metrics are not over its own rows"
+    );
+    assert_eq!(sc.counts, sa.counts, "{filter}: counters");
+    assert_eq!(sc.rejected, sa.rejected, "{filter}: rejections");
+    assert_eq!(
+        (sc.steps, &sc.filter, &sc.backend),
+        (sa.steps, &sa.filter, &sa.backend)
+    );
+    c
+}
+
+/// Every CPU filter: the restored rows equal the uninterrupted rows after
+/// the snapshot instant, byte for byte (particle filters at N = 100, the
+/// EPF and UPF, a Kalman filter per particle, at N = 20).
+#[test]
+fn every_cpu_filter_restores_byte_identically() {
+    let log = quick_log();
+    for filter in [
+        "ekf",
+        "ukf",
+        "eskf",
+        "bootstrap",
+        "regularized",
+        "mcl",
+        "auxiliary",
+        "mapr",
+        "rbpf",
+        "epf",
+        "upf",
+    ] {
+        let n = if matches!(filter, "epf" | "upf") {
+            "20"
+        } else {
+            "100"
+        };
+        check_restores(
+            &format!("all_{filter}"),
+            log,
+            filter,
+            &["--particles", n, "--backend", "cpu", "--seed", "5"],
+            T_SNAP,
+        );
+    }
+}
+
+/// The fixes 200 m north from t = 5 to 25 s, at the surface before the
+/// dive (tests/hostile_filters.rs's glitch), written as a log folder.
+fn glitch_log() -> PathBuf {
+    let mut log = MissionLog::read(quick_log()).unwrap();
+    for r in log.gps_fix.iter_mut().flatten() {
+        if r.t >= 5.0 && r.t < 25.0 {
+            r.pos[0] += 200.0;
+        }
+    }
+    let dir = work_dir("glitch").join("log");
+    log.write(&dir).unwrap();
+    dir
+}
+
+/// After a rejected GPS glitch: a snapshot while the run of rejected fixes
+/// is under way (t = 15 s) and one after it (mid-dive) restore byte-identically.
+#[test]
+fn a_snapshot_after_a_rejected_glitch_restores_byte_identically() {
+    let log = glitch_log();
+    for filter in ["ekf", "eskf", "mapr"] {
+        for at in [15.0, T_SNAP] {
+            let c = check_restores(
+                &format!("glitch_{filter}_{at}"),
+                &log,
+                filter,
+                &["--particles", "100", "--backend", "cpu"],
+                at,
+            );
+            let gps = c
+                .result
+                .summary
+                .rejected
+                .get("gps_fix")
+                .copied()
+                .unwrap_or(0);
+            assert!(
+                gps >= 10,
+                "{filter}: the glitch was not rejected ({gps} fixes)"
+            );
+        }
+    }
+}
+
+fn auvnav(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_auvnav"))
+        .args(args)
+        .output()
+        .expect("auvnav runs")
+}
+
+fn fails_with(o: &Output, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "expected a failure; stderr: {err}");
+    for n in needles {
+        assert!(err.contains(n), "stderr lacks `{n}`: {err}");
+    }
+    assert!(!err.contains("panicked"), "panic: {err}");
+}
+
+/// The binary end to end: `run --snapshot-at --snapshot`, then `run
+/// --restore`: the restored estimate.csv is the uninterrupted rows after the
+/// snapshot instant; the file says what it holds.
+#[test]
+fn the_binary_snapshots_and_restores() {
+    let log = quick_log();
+    let dir = work_dir("binary");
+    let (full, restored, file) = (dir.join("full"), dir.join("restored"), dir.join("s.json"));
+    let at = T_SNAP.to_string();
+    let o = auvnav(&[
+        "run",
+        "--log",
+        p(log),
+        "--filter",
+        "mapr",
+        "--particles",
+        "100",
+        "--backend",
+        "cpu",
+        "--snapshot-at",
+        &at,
+        "--snapshot",
+        p(&file),
+        "--out",
+        p(&full),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("snapshot at t = 1"), "{err}");
+    let text = fs::read_to_string(&file).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["format"], "auvnav-run-snapshot");
+    assert_eq!(v["version"], 1);
+    assert_eq!(
+        (v["filter"].as_str(), v["backend"].as_str()),
+        (Some("mapr"), Some("cpu"))
+    );
+    let t_snap = v["t_snapshot_s"].as_f64().unwrap();
+    for key in ["recipe", "log", "replay", "navigator"] {
+        assert!(v[key]["kind"].is_string(), "no `{key}` section");
+    }
+    let o = auvnav(&[
+        "run",
+        "--log",
+        p(log),
+        "--restore",
+        p(&file),
+        "--out",
+        p(&restored),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let want = rows_after(
+        &fs::read_to_string(full.join("estimate.csv")).unwrap(),
+        t_snap,
+    );
+    assert!(fs::read_to_string(restored.join("estimate.csv")).unwrap() == want);
+    assert!(restored.join("summary.json").is_file());
+}
+
+/// Bad input: half a flag pair, --restore with a filter option, T outside
+/// the log, a file that is not a snapshot, of another version, of another
+/// log (other rows, or the same rows with other content): each an error
+/// naming the option or the file and what was expected, never a panic.
+#[test]
+fn bad_snapshot_input_is_refused_clearly() {
+    let log = quick_log();
+    let dir = work_dir("errors");
+    let out = dir.join("out");
+    let file = dir.join("s.json");
+    let base = ["run", "--log", p(log), "--out", p(&out)];
+    let with = |extra: &[&str]| auvnav(&[&base[..], extra].concat());
+    fails_with(
+        &with(&["--filter", "ekf", "--snapshot-at", "50"]),
+        &["--snapshot"],
+    );
+    fails_with(
+        &with(&["--filter", "ekf", "--snapshot", p(&file)]),
+        &["--snapshot-at"],
+    );
+    fails_with(
+        &with(&["--restore", p(&file), "--filter", "ekf"]),
+        &["--restore", "--filter"],
+    );
+    fails_with(
+        &with(&["--restore", p(&file), "--particles", "9"]),
+        &["--restore", "--particles"],
+    );
+    fails_with(&with(&[]), &["--filter"]);
+    for t in ["-5", "1e6", "nan"] {
+        let o = with(&[
+            "--filter",
+            "ekf",
+            "--snapshot-at",
+            t,
+            "--snapshot",
+            p(&file),
+        ]);
+        fails_with(&o, &["snapshot-at", "IMU span"]);
+    }
+    assert!(!file.exists(), "a refused run wrote the snapshot");
+    // a real snapshot, then damaged copies of it
+    let o = with(&[
+        "--filter",
+        "ekf",
+        "--snapshot-at",
+        "100",
+        "--snapshot",
+        p(&file),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = fs::read_to_string(&file).unwrap();
+    let bad = dir.join("bad.json");
+    let cases: [(String, &[&str]); 4] = [
+        (
+            "not json at all".into(),
+            &["not JSON", "auvnav-run-snapshot"],
+        ),
+        (
+            "{\"format\": \"x\"}".into(),
+            &["format `x`", "expected a snapshot file"],
+        ),
+        (
+            text.replacen("\"version\":1", "\"version\":99", 1),
+            &["version 99", "version 1"],
+        ),
+        (
+            text.replacen("\"kind\":\"navigator\"", "\"kind\":\"other\"", 1),
+            &["expected `navigator`"],
+        ),
+    ];
+    for (body, needles) in cases {
+        fs::write(&bad, body).unwrap();
+        let o = with(&["--restore", p(&bad)]);
+        fails_with(&o, needles);
+        fails_with(&o, &[p(&bad)]);
+    }
+    fails_with(
+        &with(&["--restore", p(&dir.join("none.json"))]),
+        &["none.json", "restore"],
+    );
+    // another log: one IMU row fewer; the same rows with one depth changed
+    let other = dir.join("other");
+    fs::create_dir_all(&other).unwrap();
+    for e in fs::read_dir(log).unwrap() {
+        let e = e.unwrap();
+        fs::copy(e.path(), other.join(e.file_name())).unwrap();
+    }
+    let edit = |name: &str, f: &dyn Fn(&mut Vec<String>)| {
+        let path = other.join(name);
+        let mut lines: Vec<String> = fs::read_to_string(&path)
+            .unwrap()
+            .lines()
+            .map(String::from)
+            .collect();
+        f(&mut lines);
+        fs::write(&path, lines.join("\n") + "\n").unwrap();
+    };
+    let restore_other = || {
+        auvnav(&[
+            "run",
+            "--log",
+            p(&other),
+            "--restore",
+            p(&file),
+            "--out",
+            p(&out),
+        ])
+    };
+    edit("depth.csv", &|l| {
+        let last = l.last_mut().unwrap();
+        let (t, z) = last.split_once(',').unwrap();
+        let z: f64 = z.parse().unwrap();
+        *last = format!("{t},{}", z + 0.125);
+    });
+    fails_with(
+        &restore_other(),
+        &[p(&file), "another log", "other content"],
+    );
+    edit("imu.csv", &|l| {
+        l.pop();
+    });
+    fails_with(&restore_other(), &[p(&file), "another log", "imu.csv"]);
+}
+
+/// The GPU bootstrap and MAPR filters through the same path.
+// enabled by the lead once GPU snapshots land
+#[cfg(feature = "gpu")]
+#[test]
+#[ignore]
+fn gpu_snapshot_restore_via_cli() {
+    let Some(_) = auvnav::backend::gpu::gpu_or_skip() else {
+        return;
+    };
+    let log = quick_log();
+    for filter in ["bootstrap", "mapr"] {
+        let c = check_restores(
+            &format!("gpu_{filter}"),
+            log,
+            filter,
+            &["--particles", "1000", "--backend", "gpu"],
+            T_SNAP,
+        );
+        assert_eq!(c.result.summary.backend.as_deref(), Some("gpu"));
+    }
+}
