@@ -76,89 +76,103 @@ fn rows_after(full: &str, t_snap: f64) -> String {
     out
 }
 
-/// Run `filter` with `extra` options on `log` three ways (plain, with a
-/// snapshot at `at`, restored from that snapshot) and check: the snapshot
-/// run's estimate.csv equals the plain run's; the restored estimate.csv is
-/// the plain run's header and rows with `t` after the snapshot instant,
-/// byte for byte, the rows in between neither lost nor doubled; the
-/// restored summary scores its own rows and carries the whole run's
-/// counters. Returns the restored outcome.
-fn check_restores(name: &str, log: &Path, filter: &str, extra: &[&str], at: f64) -> RunOutcome {
+/// Run `filter` with `extra` options on `log`: plain, then for each `at`
+/// with a snapshot there and restored from that snapshot. Checks: the
+/// snapshot run's estimate.csv equals the plain run's; the restored
+/// estimate.csv is the plain run's header and rows with `t` after the
+/// snapshot instant, byte for byte, the rows in between neither lost nor
+/// doubled; the restored summary scores its own rows and carries the whole
+/// run's counters. Returns the restored outcomes.
+fn check_restores(
+    name: &str,
+    log: &Path,
+    filter: &str,
+    extra: &[&str],
+    ats: &[f64],
+) -> Vec<RunOutcome> {
     let dir = work_dir(name);
-    let (plain, snapped, restored) = (dir.join("plain"), dir.join("snapped"), dir.join("restored"));
-    let file = dir.join("snap.json");
-    let at_s = at.to_string();
+    let plain = dir.join("plain");
     let base = [&["--log", p(log), "--filter", filter, "--quiet"][..], extra].concat();
     let a = run(&[&base[..], &["--out", p(&plain)]].concat()).expect("plain run");
-    let b = run(&[
-        &base[..],
-        &[
-            "--snapshot-at",
-            &at_s,
-            "--snapshot",
+    let full = fs::read_to_string(plain.join("estimate.csv")).unwrap();
+    let mut outcomes = Vec::new();
+    for (k, &at) in ats.iter().enumerate() {
+        let (snapped, restored) = (
+            dir.join(format!("snapped{k}")),
+            dir.join(format!("restored{k}")),
+        );
+        let file = dir.join(format!("snap{k}.json"));
+        let at_s = at.to_string();
+        let b = run(&[
+            &base[..],
+            &[
+                "--snapshot-at",
+                &at_s,
+                "--snapshot",
+                p(&file),
+                "--out",
+                p(&snapped),
+            ],
+        ]
+        .concat())
+        .expect("run with snapshot");
+        let taken = b.snapshot.expect("a snapshot was taken");
+        assert!(
+            fs::read_to_string(snapped.join("estimate.csv")).unwrap() == full,
+            "{filter}: taking a snapshot changed the run's estimate.csv"
+        );
+        assert!(
+            taken.t >= at && taken.t < at + 0.2,
+            "{filter}: snapshot at {}",
+            taken.t
+        );
+        assert_eq!(a.result.rows[taken.row].t, taken.t);
+        let c = run(&[
+            "--log",
+            p(log),
+            "--restore",
             p(&file),
             "--out",
-            p(&snapped),
-        ],
-    ]
-    .concat())
-    .expect("run with snapshot");
-    let taken = b.snapshot.expect("a snapshot was taken");
-    let full = fs::read_to_string(plain.join("estimate.csv")).unwrap();
-    assert!(
-        fs::read_to_string(snapped.join("estimate.csv")).unwrap() == full,
-        "{filter}: taking a snapshot changed the run's estimate.csv"
-    );
-    assert!(
-        taken.t >= at && taken.t < at + 0.2,
-        "{filter}: snapshot at {}",
-        taken.t
-    );
-    assert_eq!(a.result.rows[taken.row].t, taken.t);
-    let c = run(&[
-        "--log",
-        p(log),
-        "--restore",
-        p(&file),
-        "--out",
-        p(&restored),
-        "--quiet",
-    ])
-    .unwrap_or_else(|e| panic!("{filter}: restore: {e}"));
-    assert_eq!(c.restored_from, Some(taken.t));
-    let got = fs::read_to_string(restored.join("estimate.csv")).unwrap();
-    let want = rows_after(&full, taken.t);
-    assert!(
-        got == want,
-        "{filter}: the restored estimate.csv differs from the uninterrupted rows after t = {} s \
-         ({} and {} lines)",
-        taken.t,
-        got.lines().count(),
-        want.lines().count()
-    );
-    assert_eq!(
-        c.result.rows.len(),
-        a.result.rows.len() - taken.row - 1,
-        "{filter}"
-    );
-    let (sa, sc) = (&a.result.summary, &c.result.summary);
-    assert_eq!(
-        sc.metrics.as_ref().map(|m| m.scored),
-        Some(c.result.rows.len()),
-        "{filter}: the restored metrics are not over its own rows"
-    );
-    assert_eq!(sc.counts, sa.counts, "{filter}: counters");
-    assert_eq!(sc.rejected, sa.rejected, "{filter}: rejections");
-    assert_eq!(
-        (sc.steps, &sc.filter, &sc.backend),
-        (sa.steps, &sa.filter, &sa.backend)
-    );
-    c
+            p(&restored),
+            "--quiet",
+        ])
+        .unwrap_or_else(|e| panic!("{filter}: restore: {e}"));
+        assert_eq!(c.restored_from, Some(taken.t));
+        let got = fs::read_to_string(restored.join("estimate.csv")).unwrap();
+        let want = rows_after(&full, taken.t);
+        assert!(
+            got == want,
+            "{filter}: the restored estimate.csv differs from the uninterrupted rows after t = {} s \
+             ({} and {} lines)",
+            taken.t,
+            got.lines().count(),
+            want.lines().count()
+        );
+        assert_eq!(
+            c.result.rows.len(),
+            a.result.rows.len() - taken.row - 1,
+            "{filter}"
+        );
+        let (sa, sc) = (&a.result.summary, &c.result.summary);
+        assert_eq!(
+            sc.metrics.as_ref().map(|m| m.scored),
+            Some(c.result.rows.len()),
+            "{filter}: the restored metrics are not over its own rows"
+        );
+        assert_eq!(sc.counts, sa.counts, "{filter}: counters");
+        assert_eq!(sc.rejected, sa.rejected, "{filter}: rejections");
+        assert_eq!(
+            (sc.steps, &sc.filter, &sc.backend),
+            (sa.steps, &sa.filter, &sa.backend)
+        );
+        outcomes.push(c);
+    }
+    outcomes
 }
 
 /// Every CPU filter: the restored rows equal the uninterrupted rows after
 /// the snapshot instant, byte for byte (particle filters at N = 100, the
-/// EPF and UPF, a Kalman filter per particle, at N = 20).
+/// EPF and UPF, a Kalman filter per particle, at N = 5).
 #[test]
 fn every_cpu_filter_restores_byte_identically() {
     let log = quick_log();
@@ -185,7 +199,7 @@ fn every_cpu_filter_restores_byte_identically() {
             log,
             filter,
             &["--particles", n, "--backend", "cpu", "--seed", "5"],
-            T_SNAP,
+            &[T_SNAP],
         );
     }
 }
@@ -210,14 +224,14 @@ fn glitch_log() -> PathBuf {
 fn a_snapshot_after_a_rejected_glitch_restores_byte_identically() {
     let log = glitch_log();
     for filter in ["ekf", "eskf", "mapr"] {
-        for at in [15.0, T_SNAP] {
-            let c = check_restores(
-                &format!("glitch_{filter}_{at}"),
-                &log,
-                filter,
-                &["--particles", "100", "--backend", "cpu"],
-                at,
-            );
+        let restored = check_restores(
+            &format!("glitch_{filter}"),
+            &log,
+            filter,
+            &["--particles", "100", "--backend", "cpu"],
+            &[15.0, T_SNAP],
+        );
+        for c in restored {
             let gps = c
                 .result
                 .summary
@@ -445,13 +459,13 @@ fn gpu_snapshot_restore_via_cli() {
     };
     let log = quick_log();
     for filter in ["bootstrap", "mapr"] {
-        let c = check_restores(
+        let c = &check_restores(
             &format!("gpu_{filter}"),
             log,
             filter,
             &["--particles", "1000", "--backend", "gpu"],
-            T_SNAP,
-        );
+            &[T_SNAP],
+        )[0];
         assert_eq!(c.result.summary.backend.as_deref(), Some("gpu"));
     }
 }
