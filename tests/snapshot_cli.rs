@@ -265,7 +265,8 @@ fn fails_with(o: &Output, needles: &[&str]) {
 
 /// The binary end to end: `run --snapshot-at --snapshot`, then `run
 /// --restore`: the restored estimate.csv is the uninterrupted rows after the
-/// snapshot instant; the file says what it holds.
+/// snapshot instant; the file says what it holds; a restored run's own
+/// snapshot restores too.
 #[test]
 fn the_binary_snapshots_and_restores() {
     let log = quick_log();
@@ -304,22 +305,41 @@ fn the_binary_snapshots_and_restores() {
     for key in ["recipe", "log", "replay", "navigator"] {
         assert!(v[key]["kind"].is_string(), "no `{key}` section");
     }
+    // the restored run takes a second snapshot, restored in turn
+    let file2 = dir.join("s2.json");
     let o = auvnav(&[
         "run",
         "--log",
         p(log),
         "--restore",
         p(&file),
+        "--snapshot-at",
+        "200",
+        "--snapshot",
+        p(&file2),
         "--out",
         p(&restored),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let want = rows_after(
-        &fs::read_to_string(full.join("estimate.csv")).unwrap(),
-        t_snap,
-    );
+    let full = fs::read_to_string(full.join("estimate.csv")).unwrap();
+    let want = rows_after(&full, t_snap);
     assert!(fs::read_to_string(restored.join("estimate.csv")).unwrap() == want);
     assert!(restored.join("summary.json").is_file());
+    let v2: serde_json::Value = serde_json::from_str(&fs::read_to_string(&file2).unwrap()).unwrap();
+    let t2 = v2["t_snapshot_s"].as_f64().unwrap();
+    assert!((200.0..200.2).contains(&t2), "second snapshot at {t2}");
+    let again = dir.join("again");
+    let o = auvnav(&[
+        "run",
+        "--log",
+        p(log),
+        "--restore",
+        p(&file2),
+        "--out",
+        p(&again),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(fs::read_to_string(again.join("estimate.csv")).unwrap() == rows_after(&full, t2));
 }
 
 /// Bad input: half a flag pair, --restore with a filter option, T outside

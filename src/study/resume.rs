@@ -241,7 +241,7 @@ pub fn restore_run(
     require_imu(log)?;
     if let Some(q) = req {
         check_snapshot_at(log, q.at_s)?;
-        if !(q.at_s > snap.position.t_snapshot) {
+        if q.at_s <= snap.position.t_snapshot {
             return Err(Error::param(
                 "snapshot-at",
                 format!(
