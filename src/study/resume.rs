@@ -104,7 +104,7 @@ impl Drive<'_> {
             Error::param(
                 "snapshot",
                 format!(
-                    "the `{}` filter on the {} backend cannot be snapshot: {e}",
+                    "the `{}` filter on the {} backend cannot take a snapshot: {e}",
                     self.recipe.spec.filter,
                     backend_name(self.recipe.spec.backend)
                 ),
