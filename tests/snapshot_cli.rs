@@ -18,8 +18,8 @@ use auvnav::study::commands::simulate_to_folder;
 use auvnav::study::run_cli::{run_command, RunCommandArgs, RunOutcome};
 use clap::Parser;
 
-/// The snapshot instant asked for (s): the quick mission is submerged
-/// from about 20 s to past 250 s.
+/// The snapshot instant asked for (s): the quick mission (378 s) is
+/// submerged from about 29 s to 355 s.
 const T_SNAP: f64 = 120.0;
 
 #[derive(Parser)]
