@@ -469,22 +469,48 @@ fn bad_snapshot_input_is_refused_clearly() {
 }
 
 /// The GPU bootstrap and MAPR filters through the same path.
-// enabled by the lead once GPU snapshots land
+/// The quick log's first 50 s (the surface start with GPS and the dive),
+/// every stream and the truth cut there: the GPU test's log (a whole
+/// mission takes minutes per run on the software adapter).
+fn quick_log_50s() -> &'static Path {
+    static LOG: OnceLock<PathBuf> = OnceLock::new();
+    LOG.get_or_init(|| {
+        let dir = tmp_root().join("quick50");
+        let _ = fs::remove_dir_all(&dir);
+        let mut log = MissionLog::read(quick_log()).expect("the quick log reads");
+        let keep = 50.0;
+        macro_rules! cut {
+            ($($s:ident),*) => {$(
+                if let Some(rows) = log.$s.as_mut() {
+                    rows.retain(|r| r.t <= keep);
+                }
+            )*};
+        }
+        cut!(truth, imu, compass, dvl, gps, gps_fix, depth);
+        log.write(&dir).expect("writing the 50 s log");
+        dir
+    })
+}
+
+/// The GPU MAPR filter through the CLI (lavapipe in CI): a snapshot at
+/// 40 s (submerged, after the surface fixes) restores to the uninterrupted
+/// run's rows byte for byte (the bootstrap filter's GPU snapshots are
+/// tested through the API in `tests/gpu_faults.rs`; each GPU run here takes
+/// half a minute on the software adapter).
 #[cfg(feature = "gpu")]
 #[test]
-#[ignore]
 fn gpu_snapshot_restore_via_cli() {
     let Some(_) = auvnav::backend::gpu::gpu_or_skip() else {
         return;
     };
-    let log = quick_log();
-    for filter in ["bootstrap", "mapr"] {
+    let log = quick_log_50s();
+    for filter in ["mapr"] {
         let c = &check_restores(
             &format!("gpu_{filter}"),
             log,
             filter,
-            &["--particles", "1000", "--backend", "gpu"],
-            &[T_SNAP],
+            &["--particles", "256", "--backend", "gpu", "--init", "truth"],
+            &[40.0],
         )[0];
         assert_eq!(c.result.summary.backend.as_deref(), Some("gpu"));
     }

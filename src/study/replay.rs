@@ -64,10 +64,6 @@ pub struct Replayer {
     flushed: bool,
     imu_samples: usize,
     last: Option<SensorSample>,
-    /// Index in `imu.csv`'s rows of the first IMU sample replayed.
-    imu_first_row: usize,
-    /// IMU samples pushed so far.
-    imu_pushed: usize,
 }
 
 impl Replayer {
@@ -88,11 +84,6 @@ impl Replayer {
             .iter()
             .filter(|s| matches!(s, SensorSample::Imu(_)))
             .count();
-        let t0 = nav.time();
-        let imu_first_row = log
-            .imu
-            .as_ref()
-            .map_or(0, |rows| rows.iter().filter(|r| r.t < t0).count());
         Ok(Replayer {
             t0,
             before: rows_before(log, t0),
@@ -103,8 +94,6 @@ impl Replayer {
             flushed: false,
             imu_samples,
             last: None,
-            imu_first_row,
-            imu_pushed: 0,
         })
     }
 
@@ -163,11 +152,7 @@ impl Replayer {
             self.next += 1;
             self.last = Some(s);
             let is_imu = matches!(s, SensorSample::Imu(_));
-            let pushed = nav.push(s);
-            if is_imu {
-                self.imu_pushed += 1;
-            }
-            pushed.map_err(|e| self.at_imu_row(e, is_imu))?;
+            nav.push(s).map_err(|e| self.at_imu_row(e, is_imu))?;
             if is_imu && nav.time() >= self.next_out - 1e-9 {
                 let p = self.period;
                 self.next_out += p * ((nav.time() - self.next_out) / p + 1.0).floor().max(1.0);
@@ -188,7 +173,13 @@ impl Replayer {
     fn at_imu_row(&self, e: Error, is_imu: bool) -> Error {
         match e {
             Error::Param { name, message } if is_imu && name.starts_with("imu_gap") => {
-                let line = self.imu_first_row + self.imu_pushed + 1;
+                // rows of imu.csv up to and with the sample just pushed
+                let rows = self
+                    .next_rows(self.next)
+                    .get("imu.csv")
+                    .copied()
+                    .unwrap_or(0);
+                let line = rows + 1;
                 Error::Param {
                     name,
                     message: format!("imu.csv line {line}: {message}"),
