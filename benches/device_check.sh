@@ -5,10 +5,10 @@
 #   2. records the adapter (nvidia-smi, the bench's adapter JSON);
 #   3. runs the GPU equivalence tests on the hardware adapter (CI=true, so a
 #      missing adapter fails instead of skipping): equivalence.log;
-#   4. runs `auvnav bench` for the bootstrap filter at N = 10^3 .. 10^7 on the
-#      GPU and 10^3 .. 10^6 on the CPU for the ratio (bench_gpu.json,
-#      bench_cpu.json; MAPR and RBPF benches come with the engine issue's
-#      `bench --filter`, and are run here once the bench accepts them);
+#   4. runs `auvnav bench --filter F` for bootstrap, MAPR and RBPF at
+#      N = 10^3 .. 10^7 on the GPU (bench_gpu_F.json; RBPF has no GPU path
+#      yet: its GPU records say so) and bootstrap at 10^3 .. 10^6 on the CPU
+#      for the ratio (bench_cpu.json), each with its figure beside it;
 #   5. runs case 1 of the seed study batched (400 runs, N = 1000, bootstrap
 #      and MAPR, --backend gpu --batch 400) and times it against SPEC's
 #      2-minute target for the whole study (seed-case1/, study_time.txt);
@@ -48,10 +48,12 @@ CI=true timeout 120 cargo test --release --locked \
 say "equivalence tests: exit $? ($(grep -c '^test .* ok$' "$dest/equivalence.log") ok, $(grep -c 'FAILED' "$dest/equivalence.log") FAILED lines)"
 
 bin=target/release/auvnav
-say "bench, GPU, bootstrap, N = 1e3 .. 1e7"
-timeout 90 "$bin" bench --filter bootstrap --backend gpu --n 1e3,1e4,1e5,1e6,1e7 \
-    --repeats 5 --sample-ms 100 --out "$dest/bench_gpu.json" >> "$log" 2>&1
-say "bench gpu: exit $?"
+for f in bootstrap mapr rbpf; do
+    say "bench, GPU, $f, N = 1e3 .. 1e7"
+    timeout 50 "$bin" bench --filter "$f" --backend gpu --n 1e3,1e4,1e5,1e6,1e7 \
+        --repeats 3 --sample-ms 50 --out "$dest/bench_gpu_$f.json" >> "$log" 2>&1
+    say "bench gpu $f: exit $?"
+done
 say "bench, CPU, bootstrap, N = 1e3 .. 1e6"
 timeout 60 "$bin" bench --filter bootstrap --backend cpu --n 1e3,1e4,1e5,1e6 \
     --repeats 3 --sample-ms 100 --out "$dest/bench_cpu.json" >> "$log" 2>&1

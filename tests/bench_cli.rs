@@ -1,10 +1,16 @@
 //! `auvnav bench` end to end: the JSON of a small CPU run has every field
-//! present, positive and finite, and its derived `step_ns` follows the
-//! documented formula; bad arguments fail naming the parameter and what is
-//! accepted, without writing a file; with no Vulkan driver visible the CPU
-//! part is still written and the run exits non-zero naming the adapter;
-//! the GPU variant runs where an adapter is (`gpu_or_skip`). Timings are
-//! never asserted, only their presence and arithmetic.
+//! present, positive and finite, its clocked stages nest inside the timed
+//! loop (propagate + update <= step; weight + normalise + after <=
+//! update), for every particle filter kind, with the state traffic of the
+//! roofline accounting equal to the count from the layout (8 bytes per
+//! state component per pass) and positive roofline fractions, at most
+//! 1.5 on the GPU;
+//! the figure is written beside the JSON; bad arguments fail naming the
+//! parameter and what is accepted, without writing a file; with no Vulkan
+//! driver visible the CPU part is still written and the run exits
+//! non-zero naming the adapter; the GPU variant (bootstrap, MAPR, and a
+//! kind without a GPU path) runs where an adapter is (`gpu_or_skip`).
+//! Timings are never asserted, only their presence and arithmetic.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -37,12 +43,18 @@ fn read_json(p: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(p).expect("JSON written")).expect("valid JSON")
 }
 
-/// A short run: one repeat, 20 ms samples.
+/// A short run: one repeat, 20 ms samples, 2 IMU steps per estimate.
 fn quick<'a>(backend: &'a str, out: &'a str) -> Vec<&'a str> {
+    quick_filter("bootstrap", backend, out)
+}
+
+fn quick_filter<'a>(filter: &'a str, backend: &'a str, out: &'a str) -> Vec<&'a str> {
     vec![
         "bench",
         "--filter",
-        "bootstrap",
+        filter,
+        "--steps",
+        "2",
         "--n",
         "1000",
         "--backend",
@@ -67,7 +79,7 @@ fn positive(rec: &Value, key: &str) -> f64 {
     v
 }
 
-// the CPU path has every stage, `noise` (its RNG share) included
+// the CPU record has every figure, `noise` (its RNG share) included
 const STAGES: [&str; 6] = [
     "propagate",
     "weight",
@@ -117,11 +129,95 @@ fn cpu_run_writes_complete_json() {
         let min = positive(r, &format!("{s}_ns_min"));
         assert!(min <= med * (1.0 + 1e-12), "{s}: min {min} > median {med}");
     }
-    // the documented formula: step = propagate + u (weight_mix + resample)
-    for suffix in ["_ns", "_ns_min"] {
-        let g = |s: &str| positive(r, &format!("{s}{suffix}"));
-        let want = g("propagate") + u * (g("weight_mix") + g("resample"));
-        assert!((g("step") - want).abs() <= 1e-9 * want, "step{suffix}");
+    assert_eq!(r["stage_timing"], "clock");
+    check_cpu_stages(r);
+    assert!(out.with_extension("png").exists() && out.with_extension("svg").exists());
+}
+
+fn stage<'a>(r: &'a Value, set: &str, name: &str) -> &'a Value {
+    let s = &r[set][name];
+    assert!(s.is_object(), "{set}.{name} missing: {}", r[set]);
+    s
+}
+
+/// The CPU record's stage clock: the stages nest inside the timed loop
+/// and the roofline figures are consistent.
+fn check_cpu_stages(r: &Value) {
+    let ns = |name: &str| positive(stage(r, "stages", name), "ns_per_step");
+    let step = positive(r, "step_ns");
+    let tol = 1.0 + 1e-9;
+    // propagate and the updates are timed inside the loop (the estimate
+    // and the loop's own work are the rest)
+    assert!(ns("propagate") + ns("update") <= step * tol, "stages exceed the step: {r}");
+    let after = ns("after");
+    assert!(ns("weight") + ns("normalise") + after <= ns("update") * tol);
+    let inner: f64 = ["resample", "jitter"]
+        .iter()
+        .filter(|s| r["stages"][**s].is_object())
+        .map(|s| ns(s))
+        .sum();
+    assert!(inner <= after * tol, "resample + jitter > after");
+    // the record's keys come from the same sample
+    let prop = positive(r, "propagate_ns");
+    assert!((prop - ns("propagate")).abs() <= 1e-9 * prop, "propagate_ns");
+    roofline_in_range(r, "stages", f64::INFINITY);
+    roofline_in_range(r, "sir_stages", f64::INFINITY);
+    let floor = positive(r, "floor_ns");
+    assert!((floor / step - positive(r, "floor_fraction")).abs() < 1e-9);
+}
+
+/// Every stage with a byte count has a positive roofline fraction, at
+/// most `cap`: 1.5 on the GPU (its kernels hold a submission each, far
+/// below the copy peak); on the CPU none (`f64::INFINITY`): at N = 1000 a
+/// stage's data sits in cache and may beat the DRAM copy peak.
+fn roofline_in_range(r: &Value, set: &str, cap: f64) {
+    let stages = r[set].as_object().expect("stages");
+    assert!(!stages.is_empty(), "{set} empty");
+    for (name, s) in stages {
+        if s["bytes_per_particle"].is_null() {
+            continue;
+        }
+        let f = positive(s, "roofline_fraction");
+        assert!(f <= cap, "{set}.{name}: roofline fraction {f}");
+        positive(s, "gbps");
+    }
+}
+
+/// State words of a kind's model: the chapter's 10-state model (12)
+/// (velocity 3, position 3, quaternion 4), or 16 with the gyro and
+/// accelerometer biases (the RBPF's particles).
+fn state_words(filter: &str) -> f64 {
+    if filter == "rbpf" {
+        16.0
+    } else {
+        3.0 + 3.0 + 4.0
+    }
+}
+
+#[test]
+fn every_particle_filter_runs_on_the_cpu() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for filter in ["bootstrap", "regularized", "mcl", "auxiliary", "mapr", "rbpf"] {
+        let out = dir.path().join(format!("{filter}.json"));
+        let out_s = out.to_str().expect("utf-8 path");
+        let o = auvnav(&quick_filter(filter, "cpu", out_s), &[]);
+        assert!(o.status.success(), "{filter}: {}", stderr(&o));
+        let v = read_json(&out);
+        assert_eq!(v["filter"], filter);
+        positive(&v, "host_bandwidth_gbps");
+        let r = &v["records"][0];
+        assert!(r["error"].is_null(), "{filter}: {}", r["error"]);
+        for k in ["propagate_ns", "weight_ns", "weight_mix_ns", "resample_ns", "step_ns", "sir_step_ns"] {
+            positive(r, k);
+        }
+        let nx = positive(r, "state_components");
+        assert_eq!(nx, state_words(filter), "{filter}");
+        check_cpu_stages(r);
+        if filter != "rbpf" {
+            // read and write the state once per propagation call
+            let b = positive(stage(r, "stages", "propagate"), "bytes_per_particle");
+            assert_eq!(b, 2.0 * 4.0 * nx, "{filter}");
+        }
     }
 }
 
@@ -147,8 +243,8 @@ fn bad_arguments_name_the_parameter() {
     );
     fails_with(&with("--backend", "cpu,cpu"), &["--backend", "twice"]);
     fails_with(
-        &with("--filter", "mapr"),
-        &["--filter", "not benchmarked", "bootstrap"],
+        &with("--filter", "ekf"),
+        &["--filter", "not benchmarked", "bootstrap, regularized, mcl, auxiliary, mapr, rbpf"],
     );
     fails_with(&with("--filter", "kalman"), &["--filter", "unknown filter"]);
     fails_with(&with("--threads", "0"), &["--threads"]);
@@ -197,18 +293,59 @@ fn gpu_run_records_the_adapter() {
     assert_eq!(r["backend"], "gpu");
     assert_eq!(r["adapter"], a["name"]);
     assert!(r["threads"].is_null());
-    positive(r, "propagate_ns");
-    positive(r, "resample_ns");
-    // until the GPU weight stage exists its figures (and the step built on
-    // them) are null; once it does they must be positive
-    for s in ["weight", "weight_mix", "sir_step", "step"] {
-        let key = format!("{s}_ns");
-        assert!(
-            r[&key].is_null() || r[&key].as_f64().is_some_and(|x| x > 0.0),
-            "{key}"
-        );
+    for k in ["propagate_ns", "weight_ns", "weight_mix_ns", "resample_ns", "step_ns", "sir_step_ns"] {
+        positive(r, k);
     }
-    assert_eq!(r["step_ns"].is_null(), r["weight_mix_ns"].is_null());
     // the RNG share is a CPU figure
     assert!(r["noise_ns"].is_null(), "{}", r["noise_ns"]);
+    check_gpu_record(&v, r);
+}
+
+/// A GPU record's kernel accounting: the state kernels move 8 bytes per
+/// component, fractions in (0, 1.5], an H100 prediction.
+fn check_gpu_record(v: &Value, r: &Value) {
+    positive(v, "device_bandwidth_gbps");
+    assert!(v["timestamp_query"].is_boolean());
+    assert_eq!(r["stage_timing"], "submission");
+    let nx = positive(r, "state_components");
+    assert_eq!(nx, 3.0 + 3.0 + 4.0);
+    let b = |k: &str| positive(stage(r, "stages", k), "bytes_per_particle");
+    assert_eq!(b("propagate::propagate"), 8.0 * nx);
+    assert_eq!(b("resample::gather"), 4.0 + 8.0 * nx, "ancestor + state");
+    roofline_in_range(r, "stages", 1.5);
+    roofline_in_range(r, "sir_stages", 1.5);
+    let ms = positive(r, "h100_step_ms_at_1e6");
+    let want = positive(r, "sir_bytes_per_particle") * 1e6 / 3.35e12 * 1e3;
+    assert!((ms - want).abs() <= 1e-12 * want.max(1.0));
+}
+
+#[cfg(feature = "gpu")]
+#[test]
+fn gpu_runs_mapr_and_refuses_kinds_without_a_gpu_path() {
+    if auvnav::backend::gpu::gpu_or_skip().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("m.json");
+    let out_s = out.to_str().expect("utf-8 path");
+    let o = auvnav(&quick_filter("mapr", "gpu", out_s), &[]);
+    assert!(o.status.success(), "stderr: {}", stderr(&o));
+    let v = read_json(&out);
+    let r = &v["records"][0];
+    assert!(r["error"].is_null(), "{}", r["error"]);
+    positive(r, "step_ns");
+    check_gpu_record(&v, r);
+    // a kind without a GPU path: the record says so, the run succeeds
+    let out = dir.path().join("r.json");
+    let out_s = out.to_str().expect("utf-8 path");
+    let o = auvnav(&quick_filter("regularized", "cpu,gpu", out_s), &[]);
+    assert!(o.status.success(), "stderr: {}", stderr(&o));
+    let v = read_json(&out);
+    let recs = v["records"].as_array().expect("records");
+    assert_eq!(recs.len(), 2);
+    positive(&recs[0], "step_ns");
+    let e = recs[1]["error"].as_str().expect("GPU record error");
+    assert!(e.contains("does not run on the GPU"), "{e}");
+    assert_eq!(v["errors"].as_array().map(Vec::len), Some(0));
+    assert_eq!(v["unsupported"].as_array().map(Vec::len), Some(1));
 }

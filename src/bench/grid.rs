@@ -12,6 +12,7 @@
 use super::inputs::BenchInputs;
 use super::report::{AdapterJson, BenchRecord, BenchReport};
 use super::{measure, step_formula, Stage, StageRunner, Timing, TimingOptions};
+use crate::filter::particle::config::ParticleKind;
 use crate::study::run::FILTER_NAMES as KNOWN_FILTERS;
 use crate::{Error, Result};
 
@@ -37,7 +38,7 @@ impl Backend {
 /// What to benchmark.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BenchOptions {
-    /// The filter (only `bootstrap`).
+    /// The filter (one of [`BENCH_FILTERS`]).
     pub filter: String,
     /// Particle counts.
     pub counts: Vec<usize>,
@@ -64,23 +65,30 @@ impl Default for BenchOptions {
     }
 }
 
-/// Checks `--filter`: `bootstrap` is benchmarked; any other filter of the
-/// CLI is "not benchmarked"; anything else is unknown.
-pub fn check_filter(name: &str) -> Result<()> {
-    match name {
-        "bootstrap" => Ok(()),
-        f if KNOWN_FILTERS.contains(&f) => Err(Error::param(
+/// The particle filters `--filter` benchmarks (every particle kind of
+/// `auvnav run`; the EPF/UPF hybrids are not benchmarked).
+pub const BENCH_FILTERS: [&str; 6] = ["bootstrap", "regularized", "mcl", "auxiliary", "mapr", "rbpf"];
+
+/// Checks `--filter`: a particle filter kind is benchmarked; any other
+/// filter of the CLI is "not benchmarked"; anything else is unknown.
+pub fn check_filter(name: &str) -> Result<ParticleKind> {
+    if BENCH_FILTERS.contains(&name) {
+        return name.parse();
+    }
+    let accepted = BENCH_FILTERS.join(", ");
+    Err(match name {
+        f if KNOWN_FILTERS.contains(&f) => Error::param(
             "--filter",
-            format!("`{f}` is not benchmarked; accepted: bootstrap"),
-        )),
-        f => Err(Error::param(
+            format!("`{f}` is not benchmarked (not a particle filter of the bench); accepted: {accepted}"),
+        ),
+        f => Error::param(
             "--filter",
             format!(
-                "unknown filter `{f}`; accepted: bootstrap (known filters: {})",
+                "unknown filter `{f}`; accepted: {accepted} (known filters: {})",
                 KNOWN_FILTERS.join(", ")
             ),
-        )),
-    }
+        ),
+    })
 }
 
 /// Parses `--n`: a comma-separated list of particle counts, each a
@@ -141,7 +149,7 @@ pub fn parse_backends(s: &str) -> Result<Vec<Backend>> {
 impl BenchOptions {
     /// Checks the values that the parsers above do not.
     pub fn validate(&self) -> Result<()> {
-        check_filter(&self.filter)?;
+        check_filter(&self.filter).map(|_| ())?;
         if self.counts.is_empty() {
             return Err(Error::param("--n", "no particle count given"));
         }
@@ -224,12 +232,18 @@ fn failed_record(backend: Backend, n: usize, steps: usize, e: &Error) -> BenchRe
     r
 }
 
-/// Runs the grid: every backend of `opts`, every N, every stage. `done` is
-/// called after each record (progress). Errors only on bad options or a
-/// thread pool that cannot be built; a backend's failure is kept in the
-/// report (see the module docs).
+/// Bytes of the buffers the peak-bandwidth copies move (64 MiB each way).
+const COPY_BYTES: usize = 64 << 20;
+
+/// Runs the grid: every backend of `opts`, every N, the filter's own step
+/// ([`super::filter_bench`]). `done` is called after each record
+/// (progress). Errors only on bad options or a thread pool that cannot be
+/// built; a backend's failure is kept in the report (see the module docs),
+/// and a filter the GPU lacks gives a record whose `error` says so, in
+/// `unsupported`, not a failure.
 pub fn run_grid(opts: &BenchOptions, mut done: impl FnMut(&BenchRecord)) -> Result<BenchReport> {
     opts.validate()?;
+    let kind = check_filter(&opts.filter)?;
     let inp = BenchInputs::seed()?;
     let pool = match opts.threads {
         Some(t) => Some(
@@ -247,10 +261,16 @@ pub fn run_grid(opts: &BenchOptions, mut done: impl FnMut(&BenchRecord)) -> Resu
     for &backend in &opts.backends {
         match backend {
             Backend::Cpu => {
+                let host = in_pool(pool.as_ref(), || super::roofline::host_copy_gbps(COPY_BYTES, 5));
+                report.host_bandwidth_gbps = Some(host);
                 for &n in &opts.counts {
                     let r = in_pool(pool.as_ref(), || {
-                        super::cpu::CpuBench::new(&inp, n, opts.steps)
-                            .and_then(|mut b| time_runner(&mut b, backend, &inp, opts))
+                        let mut rec =
+                            super::filter_bench::time_cpu(kind, &inp, n, opts.steps, &opts.timing, Some(host))?;
+                        let (med, min) = super::filter_bench::time_noise(&inp, n, &opts.timing)?;
+                        rec.noise_ns = Some(med);
+                        rec.noise_ns_min = Some(min);
+                        Ok::<_, Error>(rec)
                     });
                     let mut rec = r.unwrap_or_else(|e| failed_record(backend, n, opts.steps, &e));
                     rec.threads = Some(threads);
@@ -260,7 +280,7 @@ pub fn run_grid(opts: &BenchOptions, mut done: impl FnMut(&BenchRecord)) -> Resu
                     }
                 }
             }
-            Backend::Gpu => run_gpu(&inp, opts, &mut report, &mut done),
+            Backend::Gpu => run_gpu(kind, &inp, opts, &mut report, &mut done),
         }
     }
     Ok(report)
@@ -268,13 +288,14 @@ pub fn run_grid(opts: &BenchOptions, mut done: impl FnMut(&BenchRecord)) -> Resu
 
 #[cfg(feature = "gpu")]
 fn run_gpu(
+    kind: ParticleKind,
     inp: &BenchInputs,
     opts: &BenchOptions,
     report: &mut BenchReport,
     done: &mut dyn FnMut(&BenchRecord),
 ) {
     use crate::backend::gpu::Kernels;
-    let (ctx, k) = match Kernels::shared() {
+    let (ctx, _k) = match Kernels::shared() {
         Ok(x) => x,
         Err(e) => {
             let msg = format!("--backend gpu: no usable GPU adapter: {e}");
@@ -291,20 +312,46 @@ fn run_gpu(
         driver: a.driver.clone(),
         software: a.software,
     });
+    report.timestamp_query = Some(ctx.timestamp_query());
+    let dev = match super::roofline::device_copy_gbps(ctx, COPY_BYTES as u64, 5) {
+        Ok(g) => Some(g),
+        Err(e) => {
+            report.errors.push(format!("--backend gpu: device copy bandwidth: {e}"));
+            None
+        }
+    };
+    report.device_bandwidth_gbps = dev;
     for &n in &opts.counts {
-        let rec = super::gpu::GpuBench::new(ctx, k, inp, n, opts.steps)
-            .and_then(|mut b| time_runner(&mut b, Backend::Gpu, inp, opts));
-        let mut rec = rec.unwrap_or_else(|e| failed_record(Backend::Gpu, n, opts.steps, &e));
-        rec.adapter = Some(a.name.clone());
-        report.push(rec);
+        match super::filter_gpu::time_gpu(ctx, kind, inp, n, opts.steps, &opts.timing, dev) {
+            Ok(rec) => report.push(rec),
+            Err(e) if !gpu_has(kind) => {
+                let mut rec = failed_record(Backend::Gpu, n, opts.steps, &e);
+                rec.error = Some(format!(
+                    "the `{kind}` filter does not run on the GPU (the GPU path has bootstrap and mapr): {e}"
+                ));
+                rec.adapter = Some(a.name.clone());
+                report.push_unsupported(rec);
+            }
+            Err(e) => {
+                let mut rec = failed_record(Backend::Gpu, n, opts.steps, &e);
+                rec.adapter = Some(a.name.clone());
+                report.push(rec);
+            }
+        }
         if let Some(r) = report.records.last() {
             done(r);
         }
     }
 }
 
+/// True for a kind [`crate::filter::particle::GpuParticleFilter`] runs.
+pub fn gpu_has(kind: ParticleKind) -> bool {
+    matches!(kind, ParticleKind::Bootstrap | ParticleKind::Mapr)
+}
+
 #[cfg(not(feature = "gpu"))]
 fn run_gpu(
+    _kind: ParticleKind,
     _inp: &BenchInputs,
     _opts: &BenchOptions,
     report: &mut BenchReport,
@@ -362,9 +409,11 @@ mod tests {
     }
 
     #[test]
-    fn only_bootstrap_is_benchmarked() {
-        assert!(check_filter("bootstrap").is_ok());
-        let e = check_filter("mapr").expect_err("mapr");
+    fn every_particle_kind_is_benchmarked() {
+        for f in BENCH_FILTERS {
+            assert_eq!(check_filter(f).expect(f).name(), f);
+        }
+        let e = check_filter("ekf").expect_err("ekf");
         assert!(e.to_string().contains("not benchmarked"), "{e}");
         let e = check_filter("kalman").expect_err("unknown");
         assert!(e.to_string().contains("unknown filter"), "{e}");

@@ -1,60 +1,69 @@
-//! Per-stage timing of the bootstrap particle filter (SPEC, "Who uses it":
-//! the performance study; the `auvnav bench` subcommand and
-//! `benches/stages.rs` both run what is here, so there is one timing code).
+//! The performance study (SPEC, "Who uses it"): `auvnav bench --filter
+//! <kind>` times the particle filter `auvnav run` builds, per stage and per
+//! backend ([`filter_bench`]: the CPU [`crate::filter::particle::ParticleFilter`]
+//! with its own stage clock; [`filter_gpu`]: the
+//! [`crate::filter::particle::GpuParticleFilter`] with the context's kernel
+//! clock), with the roofline accounting of [`roofline`] (bytes and flops
+//! per particle of every stage and kernel, the host's and the device's
+//! measured copy bandwidth, each stage's achieved bandwidth and its
+//! fraction of it, the step's memory floor, the predicted H100 step) and
+//! the figure of [`figure`].
 //!
-//! Every figure is **nanoseconds per particle-step**: the wall time of a
-//! timed batch of iterations divided by (iterations x particles x the steps
-//! one iteration does). The stages, each a [`Stage`]:
+//! Every figure is **nanoseconds per particle-step**. The record's keys
+//! (stable, SPEC "CLI contract"):
 //!
-//! | stage | one iteration | per |
+//! | key | what | per |
 //! |---|---|---|
-//! | `propagate` | one batch of `K` IMU steps (`--steps`, default 10) | particle and IMU step |
-//! | `weight` | one DVL update, eq. (30) (the update the chapter's filters apply most densely and the one `benches/numpy_bootstrap.py` uses) | particle and update |
-//! | `weight_mix` | the seed mission's submerged update mix, 7 DVL + 20 compass (26) + 1 depth (31) updates (their rates in Hz) | particle and update |
-//! | `resample` | the update tail: the log-weights put in place (a copy of stored ones, standing for the weight stage's output), normalise (max, exp, sum, N_eff), inclusive scan, systematic resampling (73), gather into the other store, log-weights reset | particle and update |
-//! | `sir_step` | one whole step as the numpy baseline times it: propagate one IMU step, one DVL weight, the resample tail | particle and step |
-//! | `noise` | the random draws alone of one propagation step ([`crate::backend::cpu::propagate::imu_noise_sum`]: two Philox4x32-10 blocks and three Box-Muller pairs per particle), the share of `propagate` and `sir_step` the counter-based RNG costs; CPU only | particle and step |
+//! | `step_ns` | wall time of the mission loop: `--steps` IMU steps of the seed mission's schedule with their updates (7 DVL, 20 compass, 1 depth per second), then one estimate (the output; on the GPU the device wait) | particle and IMU step |
+//! | `propagate_ns` | the propagate stage of that loop | particle and IMU step |
+//! | `weight_mix_ns` | its weight stage (the update mix) | particle and update |
+//! | `resample_ns` | the rest of each update: normalise, the kind's step after weighting (resampling, kernels, injection), gates | particle and update |
+//! | `sir_step_ns` | wall time of one IMU step and one DVL update (the numpy baseline's step), an estimate closing each sample | particle and step |
+//! | `weight_ns` | the weight stage of that SIR loop (one DVL update) | particle and update |
+//! | `noise` | the random draws alone of one propagation step ([`crate::backend::cpu::propagate::imu_noise_sum`]); CPU only | particle and step |
 //!
-//! and one derived figure, `step_ns`, the whole bootstrap filter per IMU step
-//! at the seed mission's rates ([`MissionRates`]), resampling after every
-//! update (SIR: the worst case; the filter's default policy resamples only
-//! when N_eff < 0.5 N):
+//! `stages` (`sir_stages` for the SIR loop) holds every CPU stage or GPU
+//! kernel with its calls, ns per call and per IMU step, bytes and flops
+//! per particle, achieved GB/s and `roofline_fraction`. On the CPU the
+//! stage clock runs inside the timed samples (the figures are those of
+//! the median sample, and `*_min` of the fastest), and
+//! `propagate_ns + u (weight_mix_ns + resample_ns) <= step_ns` holds with
+//! `u` the sample's updates per IMU step (the stages partition the loop
+//! but for the estimate). On the GPU the stage figures come from one more
+//! sample with each kernel its own submission and wait
+//! (`stage_timing: "submission"`; the adapter's timestamp queries are
+//! reported, `timestamp_query`, not used), so they hold a submission
+//! latency each and do not add up to `step_ns`, which is timed without.
+//! The GPU path runs bootstrap and MAPR; for the other kinds the GPU
+//! record carries an `error` saying so, listed under `unsupported`, and
+//! the command still succeeds.
 //!
-//! ```text
-//! step_ns = propagate_ns + u * (weight_mix_ns + resample_ns),
-//! u = (f_dvl + f_compass + f_depth) / f_imu = (7 + 20 + 1) / 100 = 0.28
-//! ```
-//!
-//! (GPS is applied only at the surface and is left out of the submerged mix.)
-//! `step_ns` is formed from the medians (and, for `step_ns_min`, from the
-//! minima) of its parts.
-//!
-//! The GPU path's timed region holds the submissions and one device wait
-//! (`submit` of every iteration's command buffer, then `wait`): the time
-//! until the device has finished, as a filter that submits one command
-//! buffer per measurement interval and waits at its output rate sees it.
-//! Until the GPU weight kernel exists, the GPU `weight`, `weight_mix`,
-//! `sir_step` and `step` figures are `None` (see
-//! `gpu::GpuBench::record_weight`, the one function to fill in).
-//!
-//! Files: [`inputs`] (the seeded population, IMU samples and measurements),
-//! [`cpu`] (the rayon path), `gpu` (the wgpu path, feature `gpu`), [`grid`]
-//! (the (backend, N) grid and its options), [`report`] (JSON and the table).
+//! The older stage runners ([`cpu`], `gpu`: the backend twins called
+//! directly, used by `benches/stages.rs`) remain; [`inputs`] has the
+//! seeded inputs, [`grid`] the options and the grid, [`report`] the JSON
+//! and the table.
 
 pub mod cpu;
+pub mod figure;
+pub mod filter_bench;
+#[cfg(feature = "gpu")]
+pub mod filter_gpu;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 pub mod grid;
 pub mod inputs;
 pub mod report;
+pub mod roofline;
 
 use std::time::Duration;
 
 use crate::Result;
 
-pub use grid::{check_filter, parse_backends, parse_counts, run_grid, Backend, BenchOptions};
+pub use grid::{
+    check_filter, parse_backends, parse_counts, run_grid, Backend, BenchOptions, BENCH_FILTERS,
+};
 pub use inputs::{BenchInputs, MissionRates};
-pub use report::{BenchRecord, BenchReport};
+pub use report::{BenchRecord, BenchReport, StageFigure};
 
 /// One timed stage (see the module docs for what an iteration does).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -39,6 +39,54 @@ pub enum AdapterJson {
     },
 }
 
+/// One stage (CPU, [`crate::filter::particle::stage_clock`]) or kernel
+/// (GPU, `file::entry`) of one sample, with its roofline accounting
+/// ([`super::roofline`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StageFigure {
+    /// Calls (dispatches) in the sample.
+    pub calls: u64,
+    /// ns per particle and call.
+    pub ns_per_call: f64,
+    /// The stage's share of the step: ns per particle and IMU step.
+    pub ns_per_step: f64,
+    /// Bytes read plus written per particle and call (`null`: no fixed
+    /// count).
+    pub bytes_per_particle: Option<f64>,
+    /// Arithmetic per particle and call (documented estimate).
+    pub flops_per_particle: Option<f64>,
+    /// Achieved bandwidth (GB/s).
+    pub gbps: Option<f64>,
+    /// `gbps` over the measured peak (host copy on the CPU, device copy on
+    /// the GPU): the fraction of the memory roofline.
+    pub roofline_fraction: Option<f64>,
+}
+
+impl StageFigure {
+    /// The figure of `calls` calls over `n` particles taking `secs` in a
+    /// sample of `steps` IMU steps, with traffic `tr` and peak `peak_gbps`.
+    pub fn new(
+        secs: f64,
+        n: usize,
+        calls: u64,
+        steps: u64,
+        tr: Option<super::roofline::Traffic>,
+        peak_gbps: Option<f64>,
+    ) -> StageFigure {
+        let nn = n as f64;
+        let gbps = tr.and_then(|t| super::roofline::achieved_gbps(t.bytes, n, calls, secs));
+        StageFigure {
+            calls,
+            ns_per_call: secs * 1e9 / (nn * calls.max(1) as f64),
+            ns_per_step: secs * 1e9 / (nn * steps.max(1) as f64),
+            bytes_per_particle: tr.map(|t| t.bytes),
+            flops_per_particle: tr.map(|t| t.flops),
+            gbps,
+            roofline_fraction: gbps.zip(peak_gbps).map(|(g, p)| g / p),
+        }
+    }
+}
+
 /// One (backend, N): every stage's figures, ns per particle-step.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BenchRecord {
@@ -85,8 +133,35 @@ pub struct BenchRecord {
     pub noise_ns_min: Option<f64>,
     /// Iterations per timed repeat, by stage.
     pub iters: BTreeMap<String, u64>,
-    /// Why this record has no figures (setup or run failed).
+    /// Why this record has no figures (setup or run failed, or the filter
+    /// does not run on this backend).
     pub error: Option<String>,
+    /// How the stage figures were taken: `clock` (the CPU filter's stage
+    /// clock) or `submission` (GPU: each kernel its own submission and
+    /// wait).
+    pub stage_timing: Option<String>,
+    /// State components per particle (10: the model (12); 16 with biases).
+    pub state_components: Option<usize>,
+    /// Per stage (CPU) or kernel (GPU) of the mission phase.
+    pub stages: BTreeMap<String, StageFigure>,
+    /// The same for the SIR phase (one IMU step, one DVL update).
+    pub sir_stages: BTreeMap<String, StageFigure>,
+    /// Bytes per particle and IMU step of the mission step (the stages
+    /// with a fixed count).
+    pub bytes_per_particle_step: Option<f64>,
+    /// Memory floor of the step: `bytes_per_particle_step` over the
+    /// measured peak bandwidth (ns per particle and IMU step).
+    pub floor_ns: Option<f64>,
+    /// `floor_ns / step_ns`: how close the step is to its memory floor.
+    pub floor_fraction: Option<f64>,
+    /// GPU: bytes per particle of one SIR step (kernels with a count).
+    pub sir_bytes_per_particle: Option<f64>,
+    /// GPU: dispatches per SIR step.
+    pub sir_dispatches: Option<f64>,
+    /// GPU: predicted time of one SIR step at N = 10^6 on an H100 from
+    /// the byte accounting at 3.35 TB/s (ms; bandwidth-bound, dispatch
+    /// latency not included). SPEC's target: 0.2 ms.
+    pub h100_step_ms_at_1e6: Option<f64>,
 }
 
 impl BenchRecord {
@@ -114,7 +189,26 @@ impl BenchRecord {
             noise_ns_min: None,
             iters: BTreeMap::new(),
             error: None,
+            stage_timing: None,
+            state_components: None,
+            stages: BTreeMap::new(),
+            sir_stages: BTreeMap::new(),
+            bytes_per_particle_step: None,
+            floor_ns: None,
+            floor_fraction: None,
+            sir_bytes_per_particle: None,
+            sir_dispatches: None,
+            h100_step_ms_at_1e6: None,
         }
+    }
+
+    /// Sets the step's byte count and its floor at `peak_gbps`.
+    pub fn set_floor(&mut self, bytes_per_particle_step: f64, peak_gbps: Option<f64>) {
+        self.bytes_per_particle_step = Some(bytes_per_particle_step);
+        self.floor_ns = peak_gbps
+            .filter(|p| *p > 0.0)
+            .map(|p| bytes_per_particle_step / p);
+        self.floor_fraction = self.floor_ns.zip(self.step_ns).map(|(f, s)| f / s);
     }
 }
 
@@ -150,6 +244,20 @@ pub struct BenchReport {
     pub records: Vec<BenchRecord>,
     /// Everything that failed (the CLI exits non-zero when not empty).
     pub errors: Vec<String>,
+    /// Records of a filter that does not run on a backend (the GPU path
+    /// has bootstrap and MAPR): not failures, the CLI exits zero.
+    pub unsupported: Vec<String>,
+    /// Host copy bandwidth (GB/s, read + write), measured at start when
+    /// the CPU is benchmarked.
+    pub host_bandwidth_gbps: Option<f64>,
+    /// Device copy bandwidth (GB/s, read + write), measured at start when
+    /// the GPU is benchmarked.
+    pub device_bandwidth_gbps: Option<f64>,
+    /// True when the adapter offers timestamp queries (the stage figures
+    /// use submissions either way; see `stage_timing`).
+    pub timestamp_query: Option<bool>,
+    /// The bandwidth of the H100 prediction (TB/s).
+    pub h100_tbps: f64,
 }
 
 fn cpu_model() -> Option<String> {
@@ -218,6 +326,11 @@ impl BenchReport {
             sample_s: opts.timing.sample_s,
             records: Vec::new(),
             errors: Vec::new(),
+            unsupported: Vec::new(),
+            host_bandwidth_gbps: None,
+            device_bandwidth_gbps: None,
+            timestamp_query: None,
+            h100_tbps: super::roofline::H100_TBPS,
         }
     }
 
@@ -225,6 +338,15 @@ impl BenchReport {
     pub fn push(&mut self, r: BenchRecord) {
         if let Some(e) = &r.error {
             self.errors.push(format!("{} N={}: {e}", r.backend, r.n));
+        }
+        self.records.push(r);
+    }
+
+    /// Adds the record of a filter that does not run on its backend (its
+    /// `error` says so; not a failure).
+    pub fn push_unsupported(&mut self, r: BenchRecord) {
+        if let Some(e) = &r.error {
+            self.unsupported.push(format!("{} N={}: {e}", r.backend, r.n));
         }
         self.records.push(r);
     }
@@ -247,8 +369,8 @@ impl BenchReport {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "bootstrap filter, ns per particle-step (median of {}; step = propagate + {:.2} x (weight_mix + resample))",
-            self.repeats, self.mission.updates_per_imu_step
+            "{} filter, ns per particle-step (median of {}; step: wall per IMU step of the mission loop, {:.2} updates per IMU step)",
+            self.filter, self.repeats, self.mission.updates_per_imu_step
         );
         if let Some(c) = &self.cpu_model {
             let _ = writeln!(s, "cpu: {c} ({} logical CPUs)", self.host_cpus);
@@ -266,7 +388,7 @@ impl BenchReport {
         }
         let _ = writeln!(
             s,
-            "{:<7} {:>4} {:>9} {:>10} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9}",
+            "{:<7} {:>4} {:>9} {:>10} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9} {:>8}",
             "backend",
             "thr",
             "N",
@@ -276,7 +398,15 @@ impl BenchReport {
             "resample",
             "step",
             "sir_step",
-            "noise"
+            "noise",
+            "floor"
+        );
+        let bw = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.1} GB/s"));
+        let _ = writeln!(
+            s,
+            "peak copy bandwidth: host {}, device {}; floor = the step's bytes over it, as a share of step",
+            bw(self.host_bandwidth_gbps),
+            bw(self.device_bandwidth_gbps)
         );
         for r in &self.records {
             let thr = r.threads.map_or("-".to_string(), |t| t.to_string());
@@ -286,7 +416,7 @@ impl BenchReport {
             }
             let _ = writeln!(
                 s,
-                "{:<7} {thr:>4} {:>9} {:>10} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9}",
+                "{:<7} {thr:>4} {:>9} {:>10} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9} {:>8}",
                 r.backend,
                 r.n,
                 f(r.propagate_ns),
@@ -295,8 +425,19 @@ impl BenchReport {
                 f(r.resample_ns),
                 f(r.step_ns),
                 f(r.sir_step_ns),
-                f(r.noise_ns)
+                f(r.noise_ns),
+                r.floor_fraction
+                    .map_or("-".to_string(), |x| format!("{:.1}%", 100.0 * x))
             );
+            if let Some(ms) = r.h100_step_ms_at_1e6 {
+                let _ = writeln!(
+                    s,
+                    "        predicted H100 SIR step at N = 10^6: {ms:.3} ms ({:.0} B per particle over {} TB/s, {:.0} dispatches; SPEC target 0.2 ms)",
+                    r.sir_bytes_per_particle.unwrap_or(f64::NAN),
+                    self.h100_tbps,
+                    r.sir_dispatches.unwrap_or(f64::NAN)
+                );
+            }
         }
         s
     }

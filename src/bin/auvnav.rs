@@ -83,7 +83,9 @@ enum Command {
     /// (`adapter.error`, `errors`) while the others run; the command then
     /// exits non-zero.
     Bench {
-        /// The filter: bootstrap (the only one benchmarked).
+        /// The particle filter: bootstrap, regularized, mcl, auxiliary, mapr
+        /// or rbpf (the GPU runs bootstrap and mapr; for the others the GPU
+        /// record says the filter does not run there, and the run succeeds).
         #[arg(long, default_value = "bootstrap")]
         filter: String,
         /// Particle counts, comma-separated (1e6 forms accepted).
@@ -95,7 +97,8 @@ enum Command {
         /// Rayon threads of the CPU path (default: rayon's, all cores).
         #[arg(long)]
         threads: Option<usize>,
-        /// IMU steps per timed propagate batch.
+        /// IMU steps of the mission schedule between two estimates (the
+        /// output interval: 10 = 10 Hz at the seed's 100 Hz IMU).
         #[arg(long, default_value_t = 10)]
         steps: usize,
         /// Timed repeats per stage (median and minimum reported).
@@ -244,6 +247,11 @@ fn cmd_bench(
         }
         std::fs::write(path, report.to_json()? + "\n")
             .with_context(|| format!("writing {}", path.display()))?;
+        if let Some([png, svg]) = auvnav::bench::figure::write_beside(&report, path)? {
+            if !quiet {
+                eprintln!("bench: figure {} and {}", png.display(), svg.display());
+            }
+        }
     }
     if report.failed() {
         anyhow::bail!(

@@ -10,7 +10,10 @@
 
 use std::borrow::Cow;
 use std::num::NonZeroU64;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Instant;
+
+use super::kernel_clock::KernelClock;
 use std::sync::{mpsc, Arc, Mutex, OnceLock};
 
 pub use super::adapter::{AdapterPreference, AdapterReport, GpuLimits, TransferCounts};
@@ -91,6 +94,10 @@ pub struct GpuContext {
     submissions: AtomicU64,
     round_trips: AtomicU64,
     uploads: AtomicU64,
+    /// The bench's per-kernel clock ([`KernelClock`]), on when `Some`.
+    clock: Mutex<Option<KernelClock>>,
+    clock_on: AtomicBool,
+    timestamp_query: bool,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -159,6 +166,7 @@ impl GpuContext {
             software: info.device_type == wgpu::DeviceType::Cpu,
         };
         let wanted = adapter.limits();
+        let timestamp_query = adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("auvnav"),
             required_features: wgpu::Features::empty(),
@@ -203,6 +211,9 @@ impl GpuContext {
             submissions: AtomicU64::new(0),
             round_trips: AtomicU64::new(0),
             uploads: AtomicU64::new(0),
+            clock: Mutex::new(None),
+            clock_on: AtomicBool::new(false),
+            timestamp_query,
         })
     }
 
@@ -456,6 +467,27 @@ impl GpuContext {
         Ok(Bindings { group })
     }
 
+    /// True when the adapter offers `TIMESTAMP_QUERY` (not requested: the
+    /// bench's kernel clock uses submissions, [`KernelClock`]).
+    pub fn timestamp_query(&self) -> bool {
+        self.timestamp_query
+    }
+
+    /// Turns the bench's per-kernel clock on (fresh) or off; off returns
+    /// what it measured.
+    pub fn set_kernel_clock(&self, on: bool) -> Option<KernelClock> {
+        let mut c = self.clock.lock().unwrap_or_else(|p| p.into_inner());
+        self.clock_on.store(on, Ordering::SeqCst);
+        std::mem::replace(&mut *c, on.then(KernelClock::default))
+    }
+
+    /// Submits what `rec` holds and waits (the kernel clock's fence).
+    fn flush(&self, rec: &mut Recorder) -> Result<()> {
+        let full = std::mem::replace(rec, self.recorder());
+        self.submit(full)?;
+        self.wait()
+    }
+
     /// A new command buffer to record into.
     pub fn recorder(&self) -> Recorder {
         Recorder {
@@ -499,6 +531,11 @@ impl GpuContext {
             return Ok(());
         }
         let (x, y) = self.grid(workgroups)?;
+        let timed = self.clock_on.load(Ordering::Relaxed);
+        if timed {
+            self.flush(rec)?;
+        }
+        let t0 = Instant::now();
         let mut pass = rec
             .encoder
             .begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -510,6 +547,13 @@ impl GpuContext {
         pass.dispatch_workgroups(x, y, 1);
         drop(pass);
         rec.dispatches += 1;
+        if timed {
+            self.flush(rec)?;
+            let d = t0.elapsed();
+            if let Some(c) = self.clock.lock().unwrap_or_else(|p| p.into_inner()).as_mut() {
+                c.add(&kernel.label, d);
+            }
+        }
         Ok(())
     }
 

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::{ParticleConfig, ParticleKind, ResamplePolicy};
 use super::setup::ParticleSetup;
+use super::stage_clock::{self, FilterStage, StageClock};
 use crate::backend::cpu::estimate::{argmax, weighted_moments, Moments};
 use crate::backend::cpu::gather::gather;
 use crate::backend::cpu::jitter::{h_opt, jitter, Kernel};
@@ -111,6 +112,9 @@ pub struct ParticleCore {
     pub rejected_since: std::collections::BTreeMap<String, f64>,
     /// The GPS glitch tracker ([`super::gps_gate`]).
     pub glitch: GlitchState,
+    /// The bench's stage clock, `None` (off) unless asked for
+    /// ([`super::stage_clock`]).
+    pub clock: Option<StageClock>,
 }
 
 /// The error-space covariance (`n_err x n_err`, row-major, over `[dv, dp,
@@ -266,6 +270,7 @@ impl ParticleCore {
             kf,
             rejected_since: Default::default(),
             glitch: GlitchState::default(),
+            clock: None,
         };
         core.set_anchor();
         Ok(core)
@@ -308,6 +313,7 @@ impl ParticleCore {
 
     /// Propagate the population through an IMU batch (one kernel call).
     pub fn predict_batch(&mut self, batch: &[(ImuRow, f64)]) -> Result<()> {
+        let t0 = stage_clock::start(&self.clock);
         let first = self.step.wrapping_add(1);
         let mut steps = self.setup.imu_steps(batch, first, &mut self.stats)?;
         self.step = self.step.wrapping_add(steps.len() as u32);
@@ -327,6 +333,7 @@ impl ParticleCore {
         if self.kind == ParticleKind::Auxiliary {
             self.pending.extend_from_slice(&steps);
         }
+        stage_clock::stop(&mut self.clock, FilterStage::Propagate, t0);
         Ok(())
     }
 
@@ -380,6 +387,7 @@ impl ParticleCore {
     /// Resample the whole population by the configured scheme (resample,
     /// gather into the spare store, swap) and set the weights uniform.
     pub fn resample_all(&mut self) -> Result<()> {
+        let t0 = stage_clock::start(&self.clock);
         let k = self.next_step();
         let prm = ResampleParams {
             scheme: self.pcfg.resampling,
@@ -405,6 +413,7 @@ impl ParticleCore {
         self.w.fill(1.0 / n);
         self.logw.fill(-n.ln());
         self.pstats.resamples += 1;
+        stage_clock::stop(&mut self.clock, FilterStage::Resample, t0);
         Ok(())
     }
 
@@ -413,8 +422,10 @@ impl ParticleCore {
         let n_err = self.p.model().n_err();
         let s = self.pcfg.roughening.expand(n_err);
         if s.iter().any(|&x| x > 0.0) {
+            let t0 = stage_clock::start(&self.clock);
             let k = self.next_step();
             jitter(&mut self.p, None, &Kernel::diagonal(&s), &self.key, k);
+            stage_clock::stop(&mut self.clock, FilterStage::Jitter, t0);
         }
     }
 
@@ -441,8 +452,10 @@ impl ParticleCore {
 
     /// Jitter the whole population (or the masked part) with `k`.
     pub fn jitter_all(&mut self, k: &Kernel, mask: Option<&[u8]>) {
+        let t0 = stage_clock::start(&self.clock);
         let s = self.next_step();
         jitter(&mut self.p, mask, k, &self.key, s);
+        stage_clock::stop(&mut self.clock, FilterStage::Jitter, t0);
     }
 
     /// Move the position reference by `d` (m, NED; a mean offset from

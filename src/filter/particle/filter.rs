@@ -28,6 +28,7 @@
 
 use super::config::{ParticleConfig, ParticleKind};
 use super::core::{CoreState, ParticleCore, ParticleStats};
+use super::stage_clock::{self, FilterStage, StageClock};
 use super::{auxiliary, bootstrap, depth_gate, gps_gate, mapr, mcl, rbpf, regularized};
 use std::sync::Mutex;
 
@@ -120,6 +121,17 @@ impl ParticleFilter {
         self.core.p_ref
     }
 
+    /// Turns the bench's stage clock on (a fresh, zeroed one) or off
+    /// ([`super::stage_clock`]).
+    pub fn set_stage_clock(&mut self, on: bool) {
+        self.core.clock = on.then(StageClock::default);
+    }
+
+    /// The stage clock, when on.
+    pub fn stage_clock(&self) -> Option<&StageClock> {
+        self.core.clock.as_ref()
+    }
+
     /// Apply the reference moves decided at estimates (see the module docs).
     fn settle(&mut self) {
         let shifts = std::mem::take(&mut *self.shifts.lock());
@@ -167,6 +179,7 @@ impl ParticleFilter {
             return Ok(outcome);
         }
         let base = core.begin_update();
+        let t0 = stage_clock::start(&core.clock);
         let staged = match core.kind {
             ParticleKind::Auxiliary => auxiliary::update(core, &inp)?,
             ParticleKind::Rbpf => {
@@ -178,10 +191,14 @@ impl ParticleFilter {
                 None
             }
         };
+        stage_clock::stop(&mut core.clock, FilterStage::Weight, t0);
+        let t0 = stage_clock::start(&core.clock);
         let (ess, degenerate, all_zero) = match staged {
             Some(x) => x,
             None => core.normalise(sensor.name()),
         };
+        stage_clock::stop(&mut core.clock, FilterStage::Normalise, t0);
+        let t0 = stage_clock::start(&core.clock);
         match core.kind {
             ParticleKind::Bootstrap | ParticleKind::Auxiliary => {
                 bootstrap::after_weight(core, ess, degenerate)?
@@ -193,6 +210,7 @@ impl ParticleFilter {
             }
             ParticleKind::Rbpf => rbpf::after_weight(core, ess, degenerate)?,
         }
+        stage_clock::stop(&mut core.clock, FilterStage::After, t0);
         core.end_update(base);
         core.set_anchor();
         core.pstats.updates += 1;
@@ -234,8 +252,10 @@ impl Filter for ParticleFilter {
     }
 
     fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {
+        let t0 = stage_clock::start(&self.core.clock);
         self.settle();
         let outcome = self.apply(m)?;
+        stage_clock::stop(&mut self.core.clock, FilterStage::Update, t0);
         self.core.stats.record(&outcome);
         Ok(outcome)
     }

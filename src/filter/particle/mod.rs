@@ -14,6 +14,7 @@
 //! | [`gps_gate`] | the GPS gate and glitch logic (runs of agreeing fixes, undo) |
 //! | [`bootstrap`], [`regularized`], [`mcl`], [`auxiliary`], [`mapr`] | each filter's step |
 //! | [`filter`] | [`ParticleFilter`], the [`Filter`] implementation |
+//! | [`stage_clock`] | the bench's optional clock of the filter's own stages |
 //! | [`epf`], [`upf`] | the EPF and UPF of 5.3.6 (80): a Kalman filter per particle as its proposal ([`epf::HybridFilter`], f64, CPU) |
 //!
 //! Build one with [`build_particle_filter`] (what `auvnav run --filter
@@ -36,6 +37,7 @@ pub mod mcl;
 pub mod rbpf;
 pub mod regularized;
 pub mod setup;
+pub mod stage_clock;
 pub mod upf;
 
 pub use config::{

@@ -1,0 +1,155 @@
+//! The GPU half of `auvnav bench --filter <kind>` ([`super::filter_bench`]
+//! has the phases): [`GpuParticleFilter`], the object `auvnav run
+//! --backend gpu` builds, on the shared context. The timed samples run
+//! with the kernel clock off (one device wait per estimate, as in a run);
+//! one more sample of each phase runs with it on
+//! ([`crate::backend::gpu::kernel_clock`], `stage_timing: "submission"`)
+//! for the per-kernel figures, their bytes ([`super::roofline::gpu_kernel`])
+//! and their fraction of the device's measured copy bandwidth.
+
+use std::collections::BTreeMap;
+
+use super::filter_bench::{bench_particle_config, calibrate, median_and_min, sample, Mission, Phase};
+use super::inputs::{BenchInputs, BENCH_SEED};
+use super::report::{BenchRecord, StageFigure};
+use super::roofline::{gpu_kernel, H100_TBPS};
+use super::TimingOptions;
+use crate::backend::gpu::kernel_clock::KernelClock;
+use crate::backend::gpu::GpuContext;
+use crate::filter::config::FilterConfig;
+use crate::filter::particle::config::ParticleKind;
+use crate::filter::particle::GpuParticleFilter;
+use crate::log::MissionMeta;
+use crate::Result;
+
+/// The GPU filter of `kind` on `n` particles, as `auvnav run --backend
+/// gpu` builds it (an error for a kind without a GPU path).
+pub fn gpu_filter(kind: ParticleKind, n: usize, m: &Mission) -> Result<GpuParticleFilter> {
+    GpuParticleFilter::new(
+        kind,
+        &bench_particle_config(n),
+        &FilterConfig::default(),
+        &m.initial_state(),
+        &MissionMeta::default(),
+        BENCH_SEED,
+    )
+}
+
+/// True for a kernel of the weight stage.
+fn is_weight(label: &str) -> bool {
+    label.starts_with("weight::")
+}
+
+fn is_propagate(label: &str) -> bool {
+    label == "propagate::propagate"
+}
+
+/// Per-kernel figures of one kernel-clocked sample of `steps` IMU steps.
+fn kernel_figures(
+    c: &KernelClock,
+    n: usize,
+    nx: usize,
+    steps: u64,
+    dev_gbps: Option<f64>,
+) -> BTreeMap<String, StageFigure> {
+    c.kernels
+        .iter()
+        .map(|(label, (d, calls))| {
+            let f = StageFigure::new(
+                d.as_secs_f64(),
+                n,
+                *calls,
+                steps,
+                gpu_kernel(label, nx),
+                dev_gbps,
+            );
+            (label.clone(), f)
+        })
+        .collect()
+}
+
+/// Sum of the kernels' times (s) that `pick` selects.
+fn secs_of(c: &KernelClock, pick: impl Fn(&str) -> bool) -> f64 {
+    c.kernels
+        .iter()
+        .filter(|(l, _)| pick(l))
+        .map(|(_, (d, _))| d.as_secs_f64())
+        .sum()
+}
+
+/// Bytes per particle of one iteration of a clocked sample of `iters`
+/// iterations (the kernels with a fixed count).
+fn bytes_per_iteration(figs: &BTreeMap<String, StageFigure>, iters: u64) -> f64 {
+    figs.values()
+        .filter_map(|f| f.bytes_per_particle.map(|b| b * f.calls as f64))
+        .sum::<f64>()
+        / iters.max(1) as f64
+}
+
+/// Times the GPU filter of `kind` on `n` particles into a record; an
+/// error for a kind the GPU path lacks (the caller keeps it on the record
+/// as "does not run on the GPU").
+pub fn time_gpu(
+    ctx: &GpuContext,
+    kind: ParticleKind,
+    inp: &BenchInputs,
+    n: usize,
+    steps: usize,
+    opts: &TimingOptions,
+    dev_gbps: Option<f64>,
+) -> Result<BenchRecord> {
+    let mut m = Mission::new(inp);
+    let mut f = gpu_filter(kind, n, &m)?;
+    let nx = if kind == ParticleKind::Rbpf { 16 } else { bench_particle_config(n).model.nx() };
+    let mut rec = BenchRecord::empty("gpu", n, steps);
+    rec.stage_timing = Some("submission".into());
+    rec.state_components = Some(nx);
+    rec.adapter = Some(ctx.adapter_info().name.clone());
+    for phase in [Phase::Mission(steps as u64), Phase::Sir] {
+        let iters = calibrate(&mut f, &mut m, phase, opts)?;
+        let mut samples = Vec::new();
+        for _ in 0..opts.repeats.max(1) {
+            samples.push(sample(&mut f, &mut m, phase, iters)?);
+        }
+        let (med, min) = median_and_min(&samples);
+        let (med, min) = (med.clone(), min.clone());
+        // one more sample, each kernel its own submission
+        ctx.set_kernel_clock(true);
+        let clocked = sample(&mut f, &mut m, phase, iters);
+        let clock = ctx.set_kernel_clock(false).unwrap_or_default();
+        let clocked = clocked?;
+        let nn = n as f64;
+        let per = |secs: f64, count: u64| (count > 0).then(|| secs * 1e9 / (nn * count as f64));
+        let figs = kernel_figures(&clock, n, nx, clocked.steps, dev_gbps);
+        let prop = secs_of(&clock, is_propagate);
+        let weight = secs_of(&clock, is_weight);
+        let rest = secs_of(&clock, |l| !is_propagate(l) && !is_weight(l));
+        match phase {
+            Phase::Mission(_) => {
+                rec.iters.insert("mission".into(), iters);
+                rec.step_ns = per(med.secs, med.steps);
+                rec.step_ns_min = per(min.secs, min.steps);
+                rec.propagate_ns = per(prop, clocked.steps);
+                rec.weight_mix_ns = per(weight, clocked.updates);
+                rec.resample_ns = per(rest, clocked.updates);
+                let bytes = bytes_per_iteration(&figs, iters) / steps.max(1) as f64;
+                rec.set_floor(bytes, dev_gbps);
+                rec.stages = figs;
+            }
+            Phase::Sir => {
+                rec.iters.insert("sir".into(), iters);
+                rec.sir_step_ns = per(med.secs, med.updates);
+                rec.sir_step_ns_min = per(min.secs, min.updates);
+                rec.weight_ns = per(weight, clocked.updates);
+                // the predicted H100 step: this step's bytes at N = 10^6 over
+                // 3.35 TB/s (bandwidth-bound; dispatch latency left out)
+                let b = bytes_per_iteration(&figs, iters);
+                rec.sir_bytes_per_particle = Some(b);
+                rec.h100_step_ms_at_1e6 = Some(b * 1e6 / (H100_TBPS * 1e12) * 1e3);
+                rec.sir_dispatches = Some(figs.values().map(|f| f.calls).sum::<u64>() as f64 / iters.max(1) as f64);
+                rec.sir_stages = figs;
+            }
+        }
+    }
+    Ok(rec)
+}
