@@ -148,7 +148,10 @@ fn check_cpu_stages(r: &Value) {
     let tol = 1.0 + 1e-9;
     // propagate and the updates are timed inside the loop (the estimate
     // and the loop's own work are the rest)
-    assert!(ns("propagate") + ns("update") <= step * tol, "stages exceed the step: {r}");
+    assert!(
+        ns("propagate") + ns("update") <= step * tol,
+        "stages exceed the step: {r}"
+    );
     let after = ns("after");
     assert!(ns("weight") + ns("normalise") + after <= ns("update") * tol);
     let inner: f64 = ["resample", "jitter"]
@@ -156,10 +159,15 @@ fn check_cpu_stages(r: &Value) {
         .filter(|s| r["stages"][**s].is_object())
         .map(|s| ns(s))
         .sum();
-    assert!(inner <= after * tol, "resample + jitter > after");
+    // resampling and kernels run inside the update (in `after`, or in the
+    // auxiliary filter's two-stage weight)
+    assert!(inner <= ns("update") * tol, "resample + jitter > update");
     // the record's keys come from the same sample
     let prop = positive(r, "propagate_ns");
-    assert!((prop - ns("propagate")).abs() <= 1e-9 * prop, "propagate_ns");
+    assert!(
+        (prop - ns("propagate")).abs() <= 1e-9 * prop,
+        "propagate_ns"
+    );
     roofline_in_range(r, "stages", f64::INFINITY);
     roofline_in_range(r, "sir_stages", f64::INFINITY);
     let floor = positive(r, "floor_ns");
@@ -197,7 +205,14 @@ fn state_words(filter: &str) -> f64 {
 #[test]
 fn every_particle_filter_runs_on_the_cpu() {
     let dir = tempfile::tempdir().expect("tempdir");
-    for filter in ["bootstrap", "regularized", "mcl", "auxiliary", "mapr", "rbpf"] {
+    for filter in [
+        "bootstrap",
+        "regularized",
+        "mcl",
+        "auxiliary",
+        "mapr",
+        "rbpf",
+    ] {
         let out = dir.path().join(format!("{filter}.json"));
         let out_s = out.to_str().expect("utf-8 path");
         let o = auvnav(&quick_filter(filter, "cpu", out_s), &[]);
@@ -207,7 +222,14 @@ fn every_particle_filter_runs_on_the_cpu() {
         positive(&v, "host_bandwidth_gbps");
         let r = &v["records"][0];
         assert!(r["error"].is_null(), "{filter}: {}", r["error"]);
-        for k in ["propagate_ns", "weight_ns", "weight_mix_ns", "resample_ns", "step_ns", "sir_step_ns"] {
+        for k in [
+            "propagate_ns",
+            "weight_ns",
+            "weight_mix_ns",
+            "resample_ns",
+            "step_ns",
+            "sir_step_ns",
+        ] {
             positive(r, k);
         }
         let nx = positive(r, "state_components");
@@ -244,7 +266,11 @@ fn bad_arguments_name_the_parameter() {
     fails_with(&with("--backend", "cpu,cpu"), &["--backend", "twice"]);
     fails_with(
         &with("--filter", "ekf"),
-        &["--filter", "not benchmarked", "bootstrap, regularized, mcl, auxiliary, mapr, rbpf"],
+        &[
+            "--filter",
+            "not benchmarked",
+            "bootstrap, regularized, mcl, auxiliary, mapr, rbpf",
+        ],
     );
     fails_with(&with("--filter", "kalman"), &["--filter", "unknown filter"]);
     fails_with(&with("--threads", "0"), &["--threads"]);
@@ -293,7 +319,14 @@ fn gpu_run_records_the_adapter() {
     assert_eq!(r["backend"], "gpu");
     assert_eq!(r["adapter"], a["name"]);
     assert!(r["threads"].is_null());
-    for k in ["propagate_ns", "weight_ns", "weight_mix_ns", "resample_ns", "step_ns", "sir_step_ns"] {
+    for k in [
+        "propagate_ns",
+        "weight_ns",
+        "weight_mix_ns",
+        "resample_ns",
+        "step_ns",
+        "sir_step_ns",
+    ] {
         positive(r, k);
     }
     // the RNG share is a CPU figure

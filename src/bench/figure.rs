@@ -89,7 +89,10 @@ mod tests {
         }
         let c = chart(&rep);
         let names: Vec<&str> = c.curves.iter().map(|c| c.label.as_str()).collect();
-        assert_eq!(names, ["cpu propagate", "cpu step", "gpu propagate", "gpu step"]);
+        assert_eq!(
+            names,
+            ["cpu propagate", "cpu step", "gpu propagate", "gpu step"]
+        );
         assert_eq!(c.curves[0].points, vec![(1000.0, 10.0), (10_000.0, 10.0)]);
         assert!(!c.curves[0].dashed && c.curves[2].dashed);
     }

@@ -258,12 +258,7 @@ pub struct Sample {
 
 /// Runs `iters` iterations of `phase` on `f` (closed by an estimate for
 /// `sir`), timing the whole.
-pub fn sample(
-    f: &mut dyn Filter,
-    m: &mut Mission,
-    phase: Phase,
-    iters: u64,
-) -> Result<Sample> {
+pub fn sample(f: &mut dyn Filter, m: &mut Mission, phase: Phase, iters: u64) -> Result<Sample> {
     let (mut steps, mut updates) = (0, 0);
     let t0 = Instant::now();
     for _ in 0..iters {
@@ -287,7 +282,12 @@ pub fn sample(
 
 /// The iteration count of a sample: one warm-up iteration, scaled to
 /// `opts.sample_s`.
-pub fn calibrate(f: &mut dyn Filter, m: &mut Mission, phase: Phase, opts: &TimingOptions) -> Result<u64> {
+pub fn calibrate(
+    f: &mut dyn Filter,
+    m: &mut Mission,
+    phase: Phase,
+    opts: &TimingOptions,
+) -> Result<u64> {
     let warm = sample(f, m, phase, 1)?.secs.max(1e-9);
     Ok(((opts.sample_s / warm).ceil() as u64).clamp(1, 100_000))
 }

@@ -9,13 +9,16 @@
 
 use std::collections::BTreeMap;
 
-use super::filter_bench::{bench_particle_config, calibrate, median_and_min, sample, Mission, Phase};
+use super::filter_bench::{
+    bench_particle_config, calibrate, median_and_min, sample, Mission, Phase, Sample,
+};
 use super::inputs::{BenchInputs, BENCH_SEED};
 use super::report::{BenchRecord, StageFigure};
 use super::roofline::{gpu_kernel, H100_TBPS};
 use super::TimingOptions;
 use crate::backend::gpu::kernel_clock::KernelClock;
 use crate::backend::gpu::GpuContext;
+use crate::filter::api::Filter;
 use crate::filter::config::FilterConfig;
 use crate::filter::particle::config::ParticleKind;
 use crate::filter::particle::GpuParticleFilter;
@@ -78,10 +81,22 @@ fn secs_of(c: &KernelClock, pick: impl Fn(&str) -> bool) -> f64 {
 }
 
 /// Bytes per particle of one iteration of a clocked sample of `iters`
-/// iterations (the kernels with a fixed count).
-fn bytes_per_iteration(figs: &BTreeMap<String, StageFigure>, iters: u64) -> f64 {
+/// iterations: the kernels with a fixed count dispatched at least
+/// `min_calls` times (the SIR step passes `iters`, leaving out the
+/// once-per-sample re-centring after an estimate).
+fn bytes_per_iteration(figs: &BTreeMap<String, StageFigure>, iters: u64, min_calls: u64) -> f64 {
     figs.values()
+        .filter(|f| f.calls >= min_calls)
         .filter_map(|f| f.bytes_per_particle.map(|b| b * f.calls as f64))
+        .sum::<f64>()
+        / iters.max(1) as f64
+}
+
+/// Dispatches per iteration, counted as [`bytes_per_iteration`] counts.
+fn dispatches_per_iteration(figs: &BTreeMap<String, StageFigure>, iters: u64) -> f64 {
+    figs.values()
+        .filter(|f| f.calls >= iters)
+        .map(|f| f.calls as f64)
         .sum::<f64>()
         / iters.max(1) as f64
 }
@@ -100,7 +115,11 @@ pub fn time_gpu(
 ) -> Result<BenchRecord> {
     let mut m = Mission::new(inp);
     let mut f = gpu_filter(kind, n, &m)?;
-    let nx = if kind == ParticleKind::Rbpf { 16 } else { bench_particle_config(n).model.nx() };
+    let nx = if kind == ParticleKind::Rbpf {
+        16
+    } else {
+        bench_particle_config(n).model.nx()
+    };
     let mut rec = BenchRecord::empty("gpu", n, steps);
     rec.stage_timing = Some("submission".into());
     rec.state_components = Some(nx);
@@ -113,11 +132,24 @@ pub fn time_gpu(
         }
         let (med, min) = median_and_min(&samples);
         let (med, min) = (med.clone(), min.clone());
-        // one more sample, each kernel its own submission
+        // one more sample, each kernel its own submission (the SIR
+        // sample's closing estimate outside the clock: it is no part of
+        // the step)
         ctx.set_kernel_clock(true);
-        let clocked = sample(&mut f, &mut m, phase, iters);
+        let clocked = match phase {
+            Phase::Mission(_) => sample(&mut f, &mut m, phase, iters),
+            Phase::Sir => (0..iters)
+                .try_for_each(|_| m.run_sir(&mut f).map(|_| ()))
+                .map(|()| Sample {
+                    secs: 0.0,
+                    steps: iters,
+                    updates: iters,
+                    clock: None,
+                }),
+        };
         let clock = ctx.set_kernel_clock(false).unwrap_or_default();
         let clocked = clocked?;
+        std::hint::black_box(f.estimate());
         let nn = n as f64;
         let per = |secs: f64, count: u64| (count > 0).then(|| secs * 1e9 / (nn * count as f64));
         let figs = kernel_figures(&clock, n, nx, clocked.steps, dev_gbps);
@@ -132,7 +164,7 @@ pub fn time_gpu(
                 rec.propagate_ns = per(prop, clocked.steps);
                 rec.weight_mix_ns = per(weight, clocked.updates);
                 rec.resample_ns = per(rest, clocked.updates);
-                let bytes = bytes_per_iteration(&figs, iters) / steps.max(1) as f64;
+                let bytes = bytes_per_iteration(&figs, iters, 0) / steps.max(1) as f64;
                 rec.set_floor(bytes, dev_gbps);
                 rec.stages = figs;
             }
@@ -143,10 +175,10 @@ pub fn time_gpu(
                 rec.weight_ns = per(weight, clocked.updates);
                 // the predicted H100 step: this step's bytes at N = 10^6 over
                 // 3.35 TB/s (bandwidth-bound; dispatch latency left out)
-                let b = bytes_per_iteration(&figs, iters);
+                let b = bytes_per_iteration(&figs, iters, iters);
                 rec.sir_bytes_per_particle = Some(b);
                 rec.h100_step_ms_at_1e6 = Some(b * 1e6 / (H100_TBPS * 1e12) * 1e3);
-                rec.sir_dispatches = Some(figs.values().map(|f| f.calls).sum::<u64>() as f64 / iters.max(1) as f64);
+                rec.sir_dispatches = Some(dispatches_per_iteration(&figs, iters));
                 rec.sir_stages = figs;
             }
         }

@@ -67,7 +67,14 @@ impl Default for BenchOptions {
 
 /// The particle filters `--filter` benchmarks (every particle kind of
 /// `auvnav run`; the EPF/UPF hybrids are not benchmarked).
-pub const BENCH_FILTERS: [&str; 6] = ["bootstrap", "regularized", "mcl", "auxiliary", "mapr", "rbpf"];
+pub const BENCH_FILTERS: [&str; 6] = [
+    "bootstrap",
+    "regularized",
+    "mcl",
+    "auxiliary",
+    "mapr",
+    "rbpf",
+];
 
 /// Checks `--filter`: a particle filter kind is benchmarked; any other
 /// filter of the CLI is "not benchmarked"; anything else is unknown.
@@ -261,12 +268,20 @@ pub fn run_grid(opts: &BenchOptions, mut done: impl FnMut(&BenchRecord)) -> Resu
     for &backend in &opts.backends {
         match backend {
             Backend::Cpu => {
-                let host = in_pool(pool.as_ref(), || super::roofline::host_copy_gbps(COPY_BYTES, 5));
+                let host = in_pool(pool.as_ref(), || {
+                    super::roofline::host_copy_gbps(COPY_BYTES, 5)
+                });
                 report.host_bandwidth_gbps = Some(host);
                 for &n in &opts.counts {
                     let r = in_pool(pool.as_ref(), || {
-                        let mut rec =
-                            super::filter_bench::time_cpu(kind, &inp, n, opts.steps, &opts.timing, Some(host))?;
+                        let mut rec = super::filter_bench::time_cpu(
+                            kind,
+                            &inp,
+                            n,
+                            opts.steps,
+                            &opts.timing,
+                            Some(host),
+                        )?;
                         let (med, min) = super::filter_bench::time_noise(&inp, n, &opts.timing)?;
                         rec.noise_ns = Some(med);
                         rec.noise_ns_min = Some(min);
@@ -316,7 +331,9 @@ fn run_gpu(
     let dev = match super::roofline::device_copy_gbps(ctx, COPY_BYTES as u64, 5) {
         Ok(g) => Some(g),
         Err(e) => {
-            report.errors.push(format!("--backend gpu: device copy bandwidth: {e}"));
+            report
+                .errors
+                .push(format!("--backend gpu: device copy bandwidth: {e}"));
             None
         }
     };

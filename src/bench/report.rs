@@ -346,7 +346,8 @@ impl BenchReport {
     /// `error` says so; not a failure).
     pub fn push_unsupported(&mut self, r: BenchRecord) {
         if let Some(e) = &r.error {
-            self.unsupported.push(format!("{} N={}: {e}", r.backend, r.n));
+            self.unsupported
+                .push(format!("{} N={}: {e}", r.backend, r.n));
         }
         self.records.push(r);
     }

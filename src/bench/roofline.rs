@@ -177,9 +177,18 @@ mod tests {
     #[test]
     fn state_traffic_is_eight_bytes_per_component() {
         // the 10-state model (12): v (3), p (3), q (4), read and written
-        assert_eq!(cpu_stage("propagate", 10, false, 3.0).map(|t| t.bytes), Some(80.0));
-        assert_eq!(gpu_kernel("propagate::propagate", 16).map(|t| t.bytes), Some(128.0));
-        assert_eq!(gpu_kernel("resample::gather", 10).map(|t| t.bytes), Some(84.0));
+        assert_eq!(
+            cpu_stage("propagate", 10, false, 3.0).map(|t| t.bytes),
+            Some(80.0)
+        );
+        assert_eq!(
+            gpu_kernel("propagate::propagate", 16).map(|t| t.bytes),
+            Some(128.0)
+        );
+        assert_eq!(
+            gpu_kernel("resample::gather", 10).map(|t| t.bytes),
+            Some(84.0)
+        );
         assert!(gpu_kernel("normalize::decide", 10).is_none());
         assert!(cpu_stage("update", 10, false, 3.0).is_none());
     }

@@ -550,7 +550,12 @@ impl GpuContext {
         if timed {
             self.flush(rec)?;
             let d = t0.elapsed();
-            if let Some(c) = self.clock.lock().unwrap_or_else(|p| p.into_inner()).as_mut() {
+            if let Some(c) = self
+                .clock
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .as_mut()
+            {
                 c.add(&kernel.label, d);
             }
         }

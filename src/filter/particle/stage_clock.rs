@@ -6,8 +6,10 @@
 //!
 //! The stages nest: `update` (the whole [`crate::filter::Filter::update`]
 //! call) holds `weight`, `normalise` and `after` (the kind's step after
-//! weighting), and `after` holds `resample` (resample, gather, weight
-//! reset) and `jitter` (roughening, the regularisation kernel, re-spreads).
+//! weighting), one after the other, and wherever they run inside it,
+//! `resample` (resample, gather, weight reset) and `jitter` (roughening,
+//! the regularisation kernel, re-spreads): in `after` for most kinds, in
+//! `weight` for the auxiliary filter's first stage, in the gates' resets.
 //! `propagate` is [`crate::filter::Filter::predict_batch`]'s kernel call
 //! with its host-side IMU preparation.
 
@@ -25,9 +27,9 @@ pub enum FilterStage {
     Normalise,
     /// The kind's step after weighting (resampling, kernels, injection).
     After,
-    /// Inside `after`: resampling (73), gather, weight reset.
+    /// Inside an update: resampling (73), gather, weight reset.
     Resample,
-    /// Inside `after`: roughening, regularisation (74), re-spreads.
+    /// Inside an update: roughening, regularisation (74), re-spreads.
     Jitter,
     /// A whole measurement update (gates and host input included).
     Update,
@@ -116,10 +118,7 @@ mod tests {
             .add(FilterStage::Resample, Duration::from_micros(5));
         let c = on.expect("on");
         assert_eq!(c.get(FilterStage::Weight).1, 3);
-        assert_eq!(
-            c.get(FilterStage::Resample),
-            (Duration::from_micros(5), 1)
-        );
+        assert_eq!(c.get(FilterStage::Resample), (Duration::from_micros(5), 1));
         assert_eq!(c.get(FilterStage::Update), (Duration::ZERO, 0));
     }
 }
