@@ -17,6 +17,7 @@ use super::report::{BenchRecord, StageFigure};
 use super::roofline::{gpu_kernel, H100_TBPS};
 use super::TimingOptions;
 use crate::backend::gpu::kernel_clock::KernelClock;
+use crate::backend::gpu::layout::{SCAN_BLOCK, WG};
 use crate::backend::gpu::GpuContext;
 use crate::filter::api::Filter;
 use crate::filter::config::FilterConfig;
@@ -48,6 +49,9 @@ fn is_propagate(label: &str) -> bool {
 }
 
 /// Per-kernel figures of one kernel-clocked sample of `steps` IMU steps.
+/// A reduction or scan kernel's passes over partials (fewer workgroups
+/// than one per block of particles) count their share: its bytes per
+/// particle scale by `min(1, workgroups block / (calls N))`.
 fn kernel_figures(
     c: &KernelClock,
     n: usize,
@@ -57,18 +61,32 @@ fn kernel_figures(
 ) -> BTreeMap<String, StageFigure> {
     c.kernels
         .iter()
-        .map(|(label, (d, calls))| {
-            let f = StageFigure::new(
-                d.as_secs_f64(),
-                n,
-                *calls,
-                steps,
-                gpu_kernel(label, nx),
-                dev_gbps,
-            );
+        .map(|(label, kt)| {
+            let tr = gpu_kernel(label, nx).map(|mut t| {
+                if let Some(per_wg) = items_per_workgroup(label) {
+                    let items = kt.workgroups as f64 * f64::from(per_wg);
+                    let share = (items / (kt.calls.max(1) as f64 * n as f64)).min(1.0);
+                    t.bytes *= share;
+                    t.flops *= share;
+                }
+                t
+            });
+            let f = StageFigure::new(kt.time.as_secs_f64(), n, kt.calls, steps, tr, dev_gbps);
             (label.clone(), f)
         })
         .collect()
+}
+
+/// Elements one workgroup takes in the kernels that also run over partial
+/// results (reductions `WG`, scans `SCAN_BLOCK`); `None` for the others.
+fn items_per_workgroup(label: &str) -> Option<u32> {
+    if label.starts_with("reduce::reduce_") {
+        Some(WG)
+    } else if label.starts_with("scan::") {
+        Some(SCAN_BLOCK)
+    } else {
+        None
+    }
 }
 
 /// Sum of the kernels' times (s) that `pick` selects.
@@ -76,27 +94,30 @@ fn secs_of(c: &KernelClock, pick: impl Fn(&str) -> bool) -> f64 {
     c.kernels
         .iter()
         .filter(|(l, _)| pick(l))
-        .map(|(_, (d, _))| d.as_secs_f64())
+        .map(|(_, kt)| kt.time.as_secs_f64())
         .sum()
 }
 
+/// The re-centring after an estimate: once per estimate, no part of the
+/// SIR step.
+const SHIFT: &str = "jitter::shift_positions";
+
 /// Bytes per particle of one iteration of a clocked sample of `iters`
-/// iterations: the kernels with a fixed count dispatched at least
-/// `min_calls` times (the SIR step passes `iters`, leaving out the
-/// once-per-sample re-centring after an estimate).
-fn bytes_per_iteration(figs: &BTreeMap<String, StageFigure>, iters: u64, min_calls: u64) -> f64 {
-    figs.values()
-        .filter(|f| f.calls >= min_calls)
-        .filter_map(|f| f.bytes_per_particle.map(|b| b * f.calls as f64))
+/// iterations (the kernels with a fixed count; `sir` leaves out
+/// [`SHIFT`]).
+fn bytes_per_iteration(figs: &BTreeMap<String, StageFigure>, iters: u64, sir: bool) -> f64 {
+    figs.iter()
+        .filter(|(l, _)| !(sir && *l == SHIFT))
+        .filter_map(|(_, f)| f.bytes_per_particle.map(|b| b * f.calls as f64))
         .sum::<f64>()
         / iters.max(1) as f64
 }
 
-/// Dispatches per iteration, counted as [`bytes_per_iteration`] counts.
+/// Dispatches per SIR iteration (without [`SHIFT`]).
 fn dispatches_per_iteration(figs: &BTreeMap<String, StageFigure>, iters: u64) -> f64 {
-    figs.values()
-        .filter(|f| f.calls >= iters)
-        .map(|f| f.calls as f64)
+    figs.iter()
+        .filter(|(l, _)| *l != SHIFT)
+        .map(|(_, f)| f.calls as f64)
         .sum::<f64>()
         / iters.max(1) as f64
 }
@@ -164,7 +185,7 @@ pub fn time_gpu(
                 rec.propagate_ns = per(prop, clocked.steps);
                 rec.weight_mix_ns = per(weight, clocked.updates);
                 rec.resample_ns = per(rest, clocked.updates);
-                let bytes = bytes_per_iteration(&figs, iters, 0) / steps.max(1) as f64;
+                let bytes = bytes_per_iteration(&figs, iters, false) / steps.max(1) as f64;
                 rec.set_floor(bytes, dev_gbps);
                 rec.stages = figs;
             }
@@ -175,7 +196,7 @@ pub fn time_gpu(
                 rec.weight_ns = per(weight, clocked.updates);
                 // the predicted H100 step: this step's bytes at N = 10^6 over
                 // 3.35 TB/s (bandwidth-bound; dispatch latency left out)
-                let b = bytes_per_iteration(&figs, iters, iters);
+                let b = bytes_per_iteration(&figs, iters, true);
                 rec.sir_bytes_per_particle = Some(b);
                 rec.h100_step_ms_at_1e6 = Some(b * 1e6 / (H100_TBPS * 1e12) * 1e3);
                 rec.sir_dispatches = Some(dispatches_per_iteration(&figs, iters));

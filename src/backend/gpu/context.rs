@@ -556,7 +556,7 @@ impl GpuContext {
                 .unwrap_or_else(|p| p.into_inner())
                 .as_mut()
             {
-                c.add(&kernel.label, d);
+                c.add(&kernel.label, d, workgroups);
             }
         }
         Ok(())

@@ -12,22 +12,33 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-/// Accumulated wall time and dispatch count per kernel label.
+/// One kernel's accumulated figures.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct KernelTime {
+    /// Total wall time.
+    pub time: Duration,
+    /// Dispatches.
+    pub calls: u64,
+    /// Workgroups over all dispatches (a reduction's upper passes have
+    /// `1 / WG` of the first pass's).
+    pub workgroups: u64,
+}
+
+/// Accumulated figures per kernel label.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct KernelClock {
-    /// `file::entry` -> (total wall time, dispatches).
-    pub kernels: BTreeMap<String, (Duration, u64)>,
+    /// `file::entry` -> its figures.
+    pub kernels: BTreeMap<String, KernelTime>,
 }
 
 impl KernelClock {
-    /// Adds one dispatch of `label` that took `d`.
-    pub fn add(&mut self, label: &str, d: Duration) {
-        let e = self
-            .kernels
-            .entry(label.to_string())
-            .or_insert((Duration::ZERO, 0));
-        e.0 += d;
-        e.1 += 1;
+    /// Adds one dispatch of `label` over `workgroups` workgroups that took
+    /// `d`.
+    pub fn add(&mut self, label: &str, d: Duration, workgroups: u32) {
+        let e = self.kernels.entry(label.to_string()).or_default();
+        e.time += d;
+        e.calls += 1;
+        e.workgroups += u64::from(workgroups);
     }
 }
 
@@ -38,12 +49,16 @@ mod tests {
     #[test]
     fn accumulates_per_label() {
         let mut c = KernelClock::default();
-        c.add("weight::weight_dvl", Duration::from_micros(3));
-        c.add("weight::weight_dvl", Duration::from_micros(4));
-        c.add("scan::scan_block", Duration::from_micros(1));
+        c.add("weight::weight_dvl", Duration::from_micros(3), 4);
+        c.add("weight::weight_dvl", Duration::from_micros(4), 4);
+        c.add("scan::scan_block", Duration::from_micros(1), 1);
         assert_eq!(
             c.kernels["weight::weight_dvl"],
-            (Duration::from_micros(7), 2)
+            KernelTime {
+                time: Duration::from_micros(7),
+                calls: 2,
+                workgroups: 8
+            }
         );
         assert_eq!(c.kernels.len(), 2);
     }
