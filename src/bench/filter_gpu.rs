@@ -17,7 +17,7 @@ use super::report::{BenchRecord, StageFigure};
 use super::roofline::{gpu_kernel, H100_TBPS};
 use super::TimingOptions;
 use crate::backend::gpu::kernel_clock::KernelClock;
-use crate::backend::gpu::layout::{SCAN_BLOCK, WG};
+use crate::backend::gpu::layout::{MOMENT_BLOCK, SCAN_BLOCK, WG};
 use crate::backend::gpu::GpuContext;
 use crate::filter::api::Filter;
 use crate::filter::config::FilterConfig;
@@ -49,9 +49,10 @@ fn is_propagate(label: &str) -> bool {
 }
 
 /// Per-kernel figures of one kernel-clocked sample of `steps` IMU steps.
-/// A reduction or scan kernel's passes over partials (fewer workgroups
-/// than one per block of particles) count their share: its bytes per
-/// particle scale by `min(1, workgroups block / (calls N))`.
+/// A kernel dispatched over fewer workgroups than one per block of
+/// particles (a reduction's or scan's passes over partials, per-block
+/// statistics) counts its share: its bytes per particle scale by
+/// `min(1, workgroups block / (calls N))`.
 fn kernel_figures(
     c: &KernelClock,
     n: usize,
@@ -63,12 +64,10 @@ fn kernel_figures(
         .iter()
         .map(|(label, kt)| {
             let tr = gpu_kernel(label, nx).map(|mut t| {
-                if let Some(per_wg) = items_per_workgroup(label) {
-                    let items = kt.workgroups as f64 * f64::from(per_wg);
-                    let share = (items / (kt.calls.max(1) as f64 * n as f64)).min(1.0);
-                    t.bytes *= share;
-                    t.flops *= share;
-                }
+                let items = kt.workgroups as f64 * f64::from(items_per_workgroup(label));
+                let share = (items / (kt.calls.max(1) as f64 * n as f64)).min(1.0);
+                t.bytes *= share;
+                t.flops *= share;
                 t
             });
             let f = StageFigure::new(kt.time.as_secs_f64(), n, kt.calls, steps, tr, dev_gbps);
@@ -77,15 +76,16 @@ fn kernel_figures(
         .collect()
 }
 
-/// Elements one workgroup takes in the kernels that also run over partial
-/// results (reductions `WG`, scans `SCAN_BLOCK`); `None` for the others.
-fn items_per_workgroup(label: &str) -> Option<u32> {
-    if label.starts_with("reduce::reduce_") {
-        Some(WG)
-    } else if label.starts_with("scan::") {
-        Some(SCAN_BLOCK)
+/// Elements one workgroup takes: `SCAN_BLOCK` in the scans,
+/// `MOMENT_BLOCK` in the moments passes, `WG` (one per invocation) in
+/// every other kernel.
+fn items_per_workgroup(label: &str) -> u32 {
+    if label.starts_with("scan::") {
+        SCAN_BLOCK
+    } else if label == "reduce::moments_mean" || label == "reduce::moments_cov" {
+        MOMENT_BLOCK
     } else {
-        None
+        WG
     }
 }
 
