@@ -48,12 +48,9 @@ pub fn chart(rep: &BenchReport) -> Chart {
         }
     }
     Chart {
-        title: format!(
-            "auvnav bench --filter {}: ns per particle-step (propagate, step: per IMU step; weight_mix, resample: per update)",
-            rep.filter
-        ),
+        title: format!("bench --filter {}: cpu solid, gpu dashed", rep.filter),
         x_label: "particles N".into(),
-        y_label: "ns per particle-step".into(),
+        y_label: "ns per particle and IMU step (propagate, step) or update".into(),
         log_y: true,
         log_x: true,
         equal_aspect: false,
