@@ -11,8 +11,8 @@
 //! cargo run --release --example pf_diag -- LOG_DIR FILTER N [--config=FILE.toml] [--seed=S]
 //! ```
 //!
-//! MAPR's partial replacements are not followed (only its full
-//! resamplings), so its genealogy counts are upper bounds.
+//! MAPR's partial replacements are followed too (its update leaves the
+//! composed ancestor map of the full and partial steps in `ancestors`).
 
 use std::collections::{BTreeMap, HashSet};
 use std::path::PathBuf;
@@ -111,6 +111,7 @@ impl Filter for Diag {
     }
     fn update(&mut self, m: &Measurement<'_>) -> auvnav::Result<UpdateOutcome> {
         let before = self.inner.particle_stats().resamples;
+        let before_rep = self.inner.particle_stats().replaced;
         let out = self.inner.update(m)?;
         if let UpdateOutcome::Accepted { .. } = out {
             let ps = self.inner.particle_stats();
@@ -122,7 +123,8 @@ impl Filter for Diag {
             d.ess_sum += f64::from(ps.last_ess.unwrap_or(0.0)) / n;
             let r = ps.resamples - before;
             d.resamples += r;
-            if r > 0 {
+            // MAPR's partial step: `ancestors` holds the composed map
+            if r > 0 || ps.replaced != before_rep {
                 let anc = self.inner.core().ancestors.clone();
                 for w in g.windows.iter_mut().chain(std::iter::once(&mut g.dive)) {
                     w.resampled(&anc);

@@ -147,3 +147,44 @@ fn textbook_config_is_sir() {
     assert!(st.updates > 100, "updates {}", st.updates);
     assert_eq!(st.resamples, st.updates, "SIR resamples after every update");
 }
+
+/// Submerged position RMSE and position NEES per dof of MAPR (`pcfg` with N
+/// particles, filter seed `seed`) and of the EKF on the same case-1 log.
+fn mapr_scores(log: &MissionLog, fcfg: &FilterConfig, n: usize, seed: u64) -> (f64, f64) {
+    let mut pcfg = fcfg.particle;
+    pcfg.particles = n;
+    let init = init_from_truth(log, fcfg);
+    let f = build_particle_filter(ParticleKind::Mapr, &pcfg, fcfg, &init, &log.meta, seed)
+        .expect("filter");
+    submerged_scores(f, log)
+}
+
+/// MAPR with the default roughening (issue 15, item 3 for MAPR), case 1 of
+/// the quick mission, N = 500, filter seeds 1-3: the RMS over seeds of its
+/// submerged position RMSE is within 2x the EKF's on the same log (SPEC's
+/// target; before the fix 0.77 m against 0.16 m on 4 seeds at N = 1000,
+/// docs/results/mapr-fix), and its mean position NEES per dof is below
+/// 100 (before: 1.1e3 per dof; a regression bound, not a consistency
+/// claim). Over 8 seeds the RMSE at N = 500 was X +- Y (one s.e.), so the
+/// bound 2x the EKF sits Z standard errors of a 3-seed mean above it
+/// (about 99% one-sided, normal approximation).
+#[test]
+fn mapr_within_twice_the_ekf_in_case1() {
+    let log = mission(false, 1);
+    let fcfg = FilterConfig::default();
+    let init = init_from_truth(&log, &fcfg);
+    let ekf = auvnav::filter::kalman::Ekf::new(&init, &log.meta, &fcfg).expect("ekf");
+    let (e_ekf, nees_ekf) = submerged_scores(Box::new(ekf), &log);
+    println!("ekf case 1: {e_ekf:.3} m, position NEES/dof {nees_ekf:.2}");
+    let (mut s2, mut nees) = (0.0, 0.0);
+    let seeds = [1u64, 2, 3];
+    for seed in seeds {
+        let (e, ne) = mapr_scores(&log, &fcfg, 500, seed);
+        println!("mapr N=500 seed {seed} case 1: {e:.3} m, position NEES/dof {ne:.1}");
+        s2 += e * e / seeds.len() as f64;
+        nees += ne / seeds.len() as f64;
+    }
+    let e = s2.sqrt();
+    assert!(e < 2.0 * e_ekf, "MAPR {e} m against the EKF's {e_ekf} m");
+    assert!(nees < 100.0, "MAPR position NEES per dof {nees}");
+}

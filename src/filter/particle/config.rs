@@ -155,6 +155,28 @@ pub struct MaprParams {
     /// particles would otherwise keep a collapsed weight set for ever).
     /// Default 0.02; 0 disables.
     pub resample_below: f64,
+    /// How `[particle] roughening` enters MAPR (see [`MaprRoughen`]).
+    /// Default `none`.
+    pub roughen: MaprRoughen,
+    /// Bandwidth of the replacements' kernel: 0 takes `kernel_scale
+    /// h_opt(N)` with no shrinkage (the first reconstruction); `b` in (0,
+    /// 1] takes `h = b` for every N, with Liu-West shrinkage towards the
+    /// kept particles' mean. Default 0.
+    pub bandwidth: f64,
+}
+
+/// Where MAPR applies `[particle] roughening` (SPEC, "MAPR notes"; issue 15).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MaprRoughen {
+    /// Nowhere (the reconstruction as first written;
+    /// `configs/textbook_mapr.toml`).
+    None,
+    /// Added in quadrature to the kernel of the replacements' kernel draws
+    /// (the particles MAPR resamples).
+    Replaced,
+    /// Every particle after every MAPR update.
+    All,
 }
 
 impl Default for MaprParams {
@@ -164,6 +186,8 @@ impl Default for MaprParams {
             rho_max: 0.5,
             beta: 0.1,
             resample_below: 0.02,
+            roughen: MaprRoughen::None,
+            bandwidth: 0.0,
         }
     }
 }
@@ -441,6 +465,12 @@ impl ParticleConfig {
             m.beta,
             (0.0..=1.0).contains(&m.beta),
             "0 ..= 1",
+        )?;
+        check(
+            "particle.mapr.bandwidth",
+            m.bandwidth,
+            (0.0..=1.0).contains(&m.bandwidth),
+            "0 ..= 1 (0: kernel_scale h_opt(N) without shrinkage)",
         )?;
         let r = &self.rbpf;
         for (k, x) in [

@@ -47,13 +47,14 @@
 //! kernel) is computed in f32 in the GPU's order (`shaders/mapr.wgsl`,
 //! `shaders/regularize.wgsl`), so both take the same decisions.
 
+use super::config::{MaprRoughen, ParticleConfig};
 use super::core::ParticleCore;
 use crate::backend::cpu::inject::Pinned;
 use crate::backend::cpu::mapr::{
     mapr, nominate, replace_fraction, replacement_count, replacement_log_weight, MaprMove,
 };
 use crate::backend::cpu::normalize::normalize;
-use crate::backend::cpu::regularize::population_kernel;
+use crate::backend::cpu::regularize::{population_kernel, KernelScales};
 use crate::backend::cpu::resample::{resample, ResampleParams};
 use crate::filter::resampling::ResamplingScheme;
 use crate::Result;
@@ -62,6 +63,32 @@ use crate::Result;
 /// `N_eff < resample_below N` (in f32, as the device compares).
 pub fn wants_full(e: f32, degenerate: bool, resample_below: f64, n: usize) -> bool {
     degenerate || e < resample_below as f32 * n as f32
+}
+
+/// The constants of the partial step's kernel (the replacements' kernel
+/// draws) and its Liu-West shrinkage, in f32 as the GPU's `gpu::mapr`
+/// builds them: with `[particle.mapr] bandwidth = 0` the population
+/// kernel's (`h = kernel_scale h_opt(N)`, no shrinkage: the first
+/// reconstruction); with `bandwidth = b > 0`, `h = b` whatever N, shrunk
+/// towards the kept particles' weighted mean (`1 - sqrt(1 - b^2)`) so that
+/// the replacements keep the kept particles' covariance. Plus `[particle]
+/// roughening` squared in the floor when `roughen = "replaced"`.
+pub fn partial_scales(pcfg: &ParticleConfig, n_err: usize, n: usize) -> (KernelScales, f32) {
+    let mut sc = KernelScales::new(pcfg, n_err, n);
+    let mut shrink = 0.0;
+    let b = pcfg.mapr.bandwidth;
+    if b > 0.0 {
+        let hc = b.clamp(0.0, 1.0);
+        sc.h2 = (hc * hc) as f32;
+        shrink = (1.0 - (1.0 - hc * hc).sqrt()) as f32;
+    }
+    if pcfg.mapr.roughen == MaprRoughen::Replaced {
+        let r = pcfg.roughening.expand(n_err);
+        for (f, x) in sc.floor_sq.iter_mut().zip(&r) {
+            *f += (x * x) as f32;
+        }
+    }
+    (sc, shrink)
 }
 
 /// MAPR's step after weighting (see the module docs).
@@ -76,7 +103,8 @@ pub fn after_weight(
     let prm = core.pcfg.mapr;
     let base = core.step;
     let mut e = if all_zero { 1.0 } else { ess };
-    if wants_full(e, degenerate, prm.resample_below, n) {
+    let full = wants_full(e, degenerate, prm.resample_below, n);
+    if full {
         super::regularized::regularize(core)?;
         e = n as f32;
     }
@@ -93,7 +121,8 @@ pub fn after_weight(
         .zip(&mask)
         .map(|(&w, &k)| if k != 0 { 0.0 } else { w })
         .collect();
-    let kernel = population_kernel(&core.p, &kept_w, &core.kernel_scales(), 0.0);
+    let (sc, shrink) = partial_scales(&core.pcfg, core.p.model().n_err(), n);
+    let kernel = population_kernel(&core.p, &kept_w, &sc, shrink);
     let scheme = match core.pcfg.resampling {
         ResamplingScheme::Metropolis => ResamplingScheme::Systematic,
         s => s,
@@ -123,7 +152,29 @@ pub fn after_weight(
     )?;
     // total mass is unchanged up to rounding; renormalise to keep sum w = 1
     let _ = normalize(&mut core.logw, &mut core.w);
+    if prm.roughen == MaprRoughen::All {
+        core.step = base.wrapping_add(4);
+        core.roughen();
+    }
+    record_ancestry(&mut core.ancestors, full, &slots, &anc);
     core.pstats.replaced += slots.len() as u64;
     core.pstats.injected += injected as u64;
     Ok(())
+}
+
+/// `ancestors[i]` becomes the index, before this update, of the particle
+/// slot `i` descends from: the full resampling's map (when `full`) composed
+/// with the partial step's (slot `slots[j]` copies `anc[j]`, the others keep
+/// their own). For diagnostics (`examples/pf_diag.rs`); no stage reads it.
+fn record_ancestry(ancestors: &mut Vec<u32>, full: bool, slots: &[u32], anc: &[u32]) {
+    let n = ancestors.len();
+    let before: Vec<u32> = if full {
+        ancestors.clone()
+    } else {
+        (0..n as u32).collect()
+    };
+    ancestors.copy_from_slice(&before);
+    for (&s, &a) in slots.iter().zip(anc) {
+        ancestors[s as usize] = before[a as usize];
+    }
 }

@@ -39,7 +39,8 @@ pub mod setup;
 pub mod upf;
 
 pub use config::{
-    EpfParams, ErrorSigmas, MaprParams, ParticleConfig, ParticleKind, RbpfParams, ResamplePolicy,
+    EpfParams, ErrorSigmas, MaprParams, MaprRoughen, ParticleConfig, ParticleKind, RbpfParams,
+    ResamplePolicy,
 };
 pub use core::ParticleStats;
 pub use filter::ParticleFilter;

@@ -15,10 +15,14 @@
 //!    fully, drawn with step `base + 2` by [`MaprPlan::record_full_jitter`]);
 //! 2. after the gather, [`MaprPlan::record_partial`] on the new population:
 //!    m, the radix-select nomination, the replacement log-weight, the kept
-//!    particles' kernel, the partial resampling (`base + 3`), the moves
-//!    (`base + 4`); the batch then renormalises.
+//!    particles' kernel (its floor with the roughening added in quadrature
+//!    when `[particle.mapr] roughen = "replaced"`), the partial resampling
+//!    (`base + 3`), the moves (`base + 4`), and with `roughen = "all"` the
+//!    roughening of every particle (`base + 5`, `[particle] roughening`);
+//!    the batch then renormalises.
 
 use crate::backend::cpu::inject::Pinned;
+use crate::backend::cpu::jitter::Kernel;
 use crate::backend::cpu::regularize::KernelScales;
 use crate::backend::gpu::context::{GpuBuffer, GpuContext, Recorder};
 use crate::backend::gpu::kernels::{KernelId, Kernels, Step};
@@ -26,7 +30,7 @@ use crate::backend::gpu::layout::{Dims, KernelParams, MoveKernel, SegmentKeys, M
 use crate::backend::gpu::reduce::{Moments, ReduceOp, Reduction};
 use crate::backend::gpu::scan::Scan;
 use crate::backend::streams;
-use crate::filter::particle::config::ParticleConfig;
+use crate::filter::particle::config::{MaprRoughen, ParticleConfig};
 use crate::filter::resampling::ResamplingScheme;
 use crate::Result;
 
@@ -58,6 +62,8 @@ struct SideSteps {
     kept_kernel: Step,
     gather: Step,
     moves: Step,
+    /// `roughen = "all"`: every particle after the step (step `base + 5`).
+    roughen: Option<Step>,
 }
 
 /// MAPR's dispatches for a batch (see the module docs).
@@ -120,6 +126,18 @@ impl MaprPlan {
         let mut floor = [0.0f32; 16];
         floor[..15].copy_from_slice(&sc.floor_sq);
         let floor_sq = ctx.storage_from("kernel floor^2", &floor)?;
+        // the replacements' kernel: the floor plus the roughening when
+        // `roughen = "replaced"` (the CPU's `partial_scales`)
+        let (psc, pshrink) = crate::filter::particle::mapr::partial_scales(pcfg, n_err, n as usize);
+        let mut kept_floor = [0.0f32; 16];
+        kept_floor[..15].copy_from_slice(&psc.floor_sq);
+        let kept_floor_sq = ctx.storage_from("mapr replacement floor^2", &kept_floor)?;
+        let rough = pcfg.roughening.expand(n_err);
+        let rough_all = pcfg.mapr.roughen == MaprRoughen::All && rough.iter().any(|&x| x > 0.0);
+        let rough_k = ctx.storage_from(
+            "mapr roughening kernel",
+            &vec![MoveKernel::from_kernel(&Kernel::diagonal(&rough)); filters as usize],
+        )?;
         let full_k = ctx.storage("mapr full kernels", 268 * u64::from(filters))?;
         let kept_k = ctx.storage("mapr kernels", 268 * u64::from(filters))?;
         let builder = |mode: u32, shrink: f32| KernelParams {
@@ -147,12 +165,15 @@ impl MaprPlan {
                 ctx,
                 k,
                 KernelId::KernelFromMoments,
-                builder(1, 0.0),
+                KernelParams {
+                    scalar: psc.h2,
+                    ..builder(1, pshrink)
+                },
                 &[
                     kept_moments.means(),
                     kept_moments.cov(),
                     &template,
-                    &floor_sq,
+                    &kept_floor_sq,
                     &kept_k,
                 ],
             )?;
@@ -197,6 +218,17 @@ impl MaprPlan {
                         &copies,
                     ],
                 )?,
+                roughen: if rough_all {
+                    Some(Step::new(
+                        ctx,
+                        k,
+                        KernelId::Jitter,
+                        move_params(0),
+                        &[&rough_k, bind.state[s], bind.control],
+                    )?)
+                } else {
+                    None
+                },
             })
         };
         let sides = [side(0)?, side(1)?];
@@ -333,6 +365,8 @@ impl MaprPlan {
                 nominated,
                 slots,
                 floor_sq,
+                kept_floor_sq,
+                rough_k,
                 full_k,
                 kept_k,
                 copies,
@@ -363,6 +397,9 @@ impl MaprPlan {
         for s in &mut self.sides {
             s.full_jitter.set_step(ctx, base.wrapping_add(2))?;
             s.moves.set_step(ctx, base.wrapping_add(4))?;
+            if let Some(r) = s.roughen.as_mut() {
+                r.set_step(ctx, base.wrapping_add(5))?;
+            }
         }
         Ok(())
     }
@@ -420,6 +457,12 @@ impl MaprPlan {
         self.kept_scan.record(ctx, k, rec)?;
         self.partial.record(ctx, k, rec)?;
         s.gather.record(ctx, k, rec)?;
-        s.moves.record(ctx, k, rec)
+        s.moves.record(ctx, k, rec)?;
+        // the CPU roughens after renormalising: the weights and the states
+        // are independent there, so the order does not matter
+        match &s.roughen {
+            Some(r) => r.record(ctx, k, rec),
+            None => Ok(()),
+        }
     }
 }
