@@ -163,6 +163,9 @@ pub struct MaprParams {
     /// 1] takes `h = b` for every N, with Liu-West shrinkage towards the
     /// kept particles' mean. Default 0.
     pub bandwidth: f64,
+    /// Bandwidth of a Liu-West move of every particle after each update
+    /// (the whole weighted population's kernel). 0 (default) moves none.
+    pub move_bandwidth: f64,
 }
 
 /// Where MAPR applies `[particle] roughening` (SPEC, "MAPR notes"; issue 15).
@@ -188,6 +191,7 @@ impl Default for MaprParams {
             resample_below: 0.02,
             roughen: MaprRoughen::None,
             bandwidth: 0.0,
+            move_bandwidth: 0.0,
         }
     }
 }

@@ -156,6 +156,17 @@ pub fn after_weight(
         core.step = base.wrapping_add(4);
         core.roughen();
     }
+    if prm.move_bandwidth > 0.0 {
+        // every particle moved by a Liu-West kernel of the whole weighted
+        // population (step base + 6)
+        let hc = prm.move_bandwidth.clamp(0.0, 1.0);
+        let mut sc = core.kernel_scales();
+        sc.h2 = (hc * hc) as f32;
+        let shrink = (1.0 - (1.0 - hc * hc).sqrt()) as f32;
+        let k = population_kernel(&core.p, &core.w, &sc, shrink);
+        core.step = base.wrapping_add(5);
+        core.jitter_all(&k, None);
+    }
     record_ancestry(&mut core.ancestors, full, &slots, &anc);
     core.pstats.replaced += slots.len() as u64;
     core.pstats.injected += injected as u64;
