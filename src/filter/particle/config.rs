@@ -31,8 +31,14 @@
 //! [mapr]
 //! rho_min = 0.05
 //! rho_max = 0.5
-//! beta = 0.1
+//! beta = 0.3
 //! resample_below = 0.02      # full regularised resampling below this N_eff / N
+//! roughen = "none"           # none | replaced | all: where [mapr.roughening] applies
+//! bandwidth = 0.0            # replacements' kernel: 0 = h_opt(N), else h, Liu-West
+//! [mapr.roughening]          # every particle after each MAPR update, 1-sigma
+//! vel = 0.0
+//! pos = 5e-3
+//! att = 0.0
 //! [rbpf]
 //! gyro_bias = true           # the particles carry a gyro bias
 //! accel_bias = true          # the Kalman part carries the accelerometer bias
@@ -148,27 +154,59 @@ pub struct MaprParams {
     /// Largest proportion replaced per update. Default 0.5.
     pub rho_max: f64,
     /// Share of the replacements drawn from the measurement likelihood.
-    /// Default 0.1.
+    /// Default [`DEFAULT_MAPR_BETA`] (0.3; the first reconstruction's 0.1 is
+    /// `configs/textbook_mapr.toml`).
     pub beta: f64,
     /// Full (regularised) resampling when `N_eff < resample_below * N`,
     /// before the partial step: MAPR's degeneracy recovery (the kept
     /// particles would otherwise keep a collapsed weight set for ever).
     /// Default 0.02; 0 disables.
     pub resample_below: f64,
-    /// How `[particle] roughening` enters MAPR (see [`MaprRoughen`]).
-    /// Default `none`.
+    /// Where MAPR applies its roughening (see [`MaprRoughen`]). Default
+    /// `none` (position roughening widened the cloud but raised the error:
+    /// docs/results/mapr-fix).
     pub roughen: MaprRoughen,
+    /// MAPR's roughening, 1-sigma per component (m/s, m, rad, rad/s,
+    /// m/s^2). Default [`DEFAULT_MAPR_ROUGHENING`] (position 5e-3 m only;
+    /// a table naming only some keys takes the others from
+    /// [`ErrorSigmas::default`], the kernel floor's).
+    #[serde(default = "default_mapr_roughening")]
+    pub roughening: ErrorSigmas,
     /// Bandwidth of the replacements' kernel: 0 takes `kernel_scale
     /// h_opt(N)` with no shrinkage (the first reconstruction); `b` in (0,
     /// 1] takes `h = b` for every N, with Liu-West shrinkage towards the
     /// kept particles' mean. Default 0.
     pub bandwidth: f64,
-    /// Bandwidth of a Liu-West move of every particle after each update
-    /// (the whole weighted population's kernel). 0 (default) moves none.
-    pub move_bandwidth: f64,
 }
 
-/// Where MAPR applies `[particle] roughening` (SPEC, "MAPR notes"; issue 15).
+/// MAPR's share of measurement draws among the replacements (issue 15):
+/// the draws are what renews the velocity and attitude of the lineages
+/// that carry the unobserved position (quick mission, case 1, N = 1000, 8
+/// filter seeds, submerged position RMSE: beta 0 -> 2.3 m (4 seeds), 0.1
+/// -> 0.78 m, 0.3 -> 0.55 m; 0.5 and 1.0 no better on 4 seeds;
+/// docs/results/mapr-fix).
+pub const DEFAULT_MAPR_BETA: f64 = 0.3;
+
+/// MAPR's roughening sigmas when `[particle.mapr] roughen` is `replaced` or
+/// `all` (see [`MaprParams::roughening`]; off by default): the position
+/// only, 5e-3 m per update (the kernel floor's figure), to restore the
+/// spread of the unobserved position that the coalescing genealogy loses
+/// (quick mission, N = 1000, `roughen = "all"`: position NEES per 3 dof 3.4e3
+/// -> 2.6e2 on 4 seeds, but the RMSE rose from 0.78 to 0.89 m on 8;
+/// docs/results/mapr-fix).
+pub const DEFAULT_MAPR_ROUGHENING: ErrorSigmas = ErrorSigmas {
+    vel: 0.0,
+    pos: 5e-3,
+    att: 0.0,
+    gyro_bias: 0.0,
+    accel_bias: 0.0,
+};
+
+fn default_mapr_roughening() -> ErrorSigmas {
+    DEFAULT_MAPR_ROUGHENING
+}
+
+/// Where MAPR applies `[particle.mapr] roughening` (issue 15).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum MaprRoughen {
@@ -176,9 +214,9 @@ pub enum MaprRoughen {
     /// `configs/textbook_mapr.toml`).
     None,
     /// Added in quadrature to the kernel of the replacements' kernel draws
-    /// (the particles MAPR resamples).
+    /// (the particles MAPR resamples) only.
     Replaced,
-    /// Every particle after every MAPR update.
+    /// Every particle after every MAPR update (after the renormalisation).
     All,
 }
 
@@ -187,11 +225,11 @@ impl Default for MaprParams {
         MaprParams {
             rho_min: 0.05,
             rho_max: 0.5,
-            beta: 0.1,
+            beta: DEFAULT_MAPR_BETA,
             resample_below: 0.02,
             roughen: MaprRoughen::None,
+            roughening: DEFAULT_MAPR_ROUGHENING,
             bandwidth: 0.0,
-            move_bandwidth: 0.0,
         }
     }
 }
@@ -440,6 +478,7 @@ impl ParticleConfig {
         for (group, s) in [
             ("roughening", &self.roughening),
             ("kernel_floor", &self.kernel_floor),
+            ("mapr.roughening", &self.mapr.roughening),
         ] {
             for (k, x) in s.all() {
                 check(&format!("particle.{group}.{k}"), x, x >= 0.0, ">= 0")?;

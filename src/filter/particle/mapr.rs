@@ -50,6 +50,7 @@
 use super::config::{MaprRoughen, ParticleConfig};
 use super::core::ParticleCore;
 use crate::backend::cpu::inject::Pinned;
+use crate::backend::cpu::jitter::Kernel;
 use crate::backend::cpu::mapr::{
     mapr, nominate, replace_fraction, replacement_count, replacement_log_weight, MaprMove,
 };
@@ -83,7 +84,7 @@ pub fn partial_scales(pcfg: &ParticleConfig, n_err: usize, n: usize) -> (KernelS
         shrink = (1.0 - (1.0 - hc * hc).sqrt()) as f32;
     }
     if pcfg.mapr.roughen == MaprRoughen::Replaced {
-        let r = pcfg.roughening.expand(n_err);
+        let r = pcfg.mapr.roughening.expand(n_err);
         for (f, x) in sc.floor_sq.iter_mut().zip(&r) {
             *f += (x * x) as f32;
         }
@@ -152,20 +153,11 @@ pub fn after_weight(
     )?;
     // total mass is unchanged up to rounding; renormalise to keep sum w = 1
     let _ = normalize(&mut core.logw, &mut core.w);
-    if prm.roughen == MaprRoughen::All {
+    let rough = prm.roughening.expand(core.p.model().n_err());
+    if prm.roughen == MaprRoughen::All && rough.iter().any(|&x| x > 0.0) {
+        // every particle, step base + 5 (the GPU's `gpu::mapr` roughening)
         core.step = base.wrapping_add(4);
-        core.roughen();
-    }
-    if prm.move_bandwidth > 0.0 {
-        // every particle moved by a Liu-West kernel of the whole weighted
-        // population (step base + 6)
-        let hc = prm.move_bandwidth.clamp(0.0, 1.0);
-        let mut sc = core.kernel_scales();
-        sc.h2 = (hc * hc) as f32;
-        let shrink = (1.0 - (1.0 - hc * hc).sqrt()) as f32;
-        let k = population_kernel(&core.p, &core.w, &sc, shrink);
-        core.step = base.wrapping_add(5);
-        core.jitter_all(&k, None);
+        core.jitter_all(&Kernel::diagonal(&rough), None);
     }
     record_ancestry(&mut core.ancestors, full, &slots, &anc);
     core.pstats.replaced += slots.len() as u64;

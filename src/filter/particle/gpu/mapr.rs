@@ -18,7 +18,7 @@
 //!    particles' kernel (its floor with the roughening added in quadrature
 //!    when `[particle.mapr] roughen = "replaced"`), the partial resampling
 //!    (`base + 3`), the moves (`base + 4`), and with `roughen = "all"` the
-//!    roughening of every particle (`base + 5`, `[particle] roughening`);
+//!    roughening of every particle (`base + 5`, `[particle.mapr] roughening`);
 //!    the batch then renormalises.
 
 use crate::backend::cpu::inject::Pinned;
@@ -132,7 +132,7 @@ impl MaprPlan {
         let mut kept_floor = [0.0f32; 16];
         kept_floor[..15].copy_from_slice(&psc.floor_sq);
         let kept_floor_sq = ctx.storage_from("mapr replacement floor^2", &kept_floor)?;
-        let rough = pcfg.roughening.expand(n_err);
+        let rough = pcfg.mapr.roughening.expand(n_err);
         let rough_all = pcfg.mapr.roughen == MaprRoughen::All && rough.iter().any(|&x| x > 0.0);
         let rough_k = ctx.storage_from(
             "mapr roughening kernel",
