@@ -13,12 +13,14 @@
 //! 3. replace each nominated particle by a copy of a kept particle drawn in
 //!    proportion to the kept weights (the configured scheme; systematic in
 //!    place of Metropolis, which needs M = N); then, with probability `beta`
-//!    (default 0.1) and where the measurement pins a sub-state (GPS fix or
+//!    (default 0.3, see below; 0.1 as first reconstructed) and where the measurement pins a sub-state (GPS fix or
 //!    pseudo-range fix: position; DVL: body velocity by inverting the beams;
 //!    compass: attitude), that sub-state is drawn from the measurement
 //!    likelihood, otherwise the copy is jittered by the regularisation
 //!    kernel (74) with `h_opt` and `D_k` from the kept particles' weighted
-//!    covariance (plus the kernel floor);
+//!    covariance (plus the kernel floor; `[particle.mapr] bandwidth = b > 0`
+//!    takes `h = b` for every N with Liu-West shrinkage instead, off by
+//!    default);
 //! 4. the kept particles keep their weights; the replacements share the
 //!    mass of the particles they replace equally, so the total mass and the
 //!    kept particles' relative weights are unchanged.
@@ -33,6 +35,25 @@
 //! collapse MAPR first resamples fully and applies the regularisation kernel
 //! (the regularised filter's step), which splits the heavy particle's mass,
 //! and then runs the partial step on the uniform weights.
+//!
+//! Why `beta = 0.3` (issue 15; docs/results/mapr-fix, quick mission, case
+//! 1, N = 1000, `examples/pf_diag.rs`): the unobserved position is carried
+//! by lineages that coalesce (about 57 distinct ancestors 1 s back, 1.7 at
+//! 10 s, 1 at 60 s, following the partial replacements too), so the
+//! position estimate integrates the velocity and attitude of a few long
+//! lived particles; only the replacements' kernel and measurement draws
+//! renew them. Submerged position RMSE against the knobs: no kernel 1.7 m,
+//! `h_opt` 0.78 m, 1.5 `h_opt` 0.57 m (2 `h_opt` > 1 unshrunk diverges);
+//! `beta` 0: 2.3 m, 0.1: 0.78 m, 0.3: 0.55 m (8 seeds), 0.5 and 1: 0.51
+//! and 0.54 m (4 seeds). Roughening every particle at every update
+//! (`[particle.mapr] roughen = "all"`; velocity and attitude too) collapsed
+//! the weights; the position alone (5e-3 m) widened the cloud tenfold in
+//! NEES but raised the error (0.78 -> 0.89 m, 8 seeds), so it is off by
+//! default. The position cloud stays too narrow (NEES per 3 dof ~10^3).
+//! Optional roughening (`[particle.mapr] roughen = "replaced" | "all"`,
+//! sigmas `[particle.mapr] roughening`): the replacements' kernel floor, or
+//! every particle after the renormalisation (step `base + 5`).
+//!
 //! Relatives: Mixture MCL (Thrun et al. 2001), sensor resetting (Lenser &
 //! Veloso 2000), AMCL's random injection, partial resampling (Bolic, Djuric
 //! & Hong 2004).
