@@ -257,7 +257,28 @@ fn gpu_filters_on_pseudoranges_match_the_cpu() {
     single_filter(ParticleKind::Mapr, GpsMode::Pseudorange, T_END);
 }
 
+/// MAPR's optional moves (issue 15: `[particle.mapr] roughen = "all"`
+/// with an N-independent, Liu-West-shrunk replacement kernel `bandwidth =
+/// 0.8`; then `roughen = "replaced"`, the roughening in the replacements'
+/// kernel floor) on the GPU as on the CPU, same counters, over the first
+/// [`T_END`] s.
+#[test]
+fn gpu_mapr_options_match_the_cpu() {
+    use auvnav::filter::particle::MaprRoughen;
+    let mut a = pcfg(0);
+    a.mapr.roughen = MaprRoughen::All;
+    a.mapr.bandwidth = 0.8;
+    single_filter_with(ParticleKind::Mapr, GpsMode::Fix, T_END, &a);
+    let mut r = pcfg(0);
+    r.mapr.roughen = MaprRoughen::Replaced;
+    single_filter_with(ParticleKind::Mapr, GpsMode::Fix, T_END, &r);
+}
+
 fn single_filter(kind: ParticleKind, gps: GpsMode, t_end: f64) {
+    single_filter_with(kind, gps, t_end, &pcfg(0));
+}
+
+fn single_filter_with(kind: ParticleKind, gps: GpsMode, t_end: f64, pc: &ParticleConfig) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let Some(ctx) = gpu_or_skip() else { return };
     let log = mission(false, 1);
@@ -267,7 +288,7 @@ fn single_filter(kind: ParticleKind, gps: GpsMode, t_end: f64) {
     let seed = 11;
     let t = std::time::Instant::now();
     let cpu = run_until(
-        Box::new(ParticleFilter::new(kind, &pcfg(0), &fcfg, &init, &log.meta, seed).unwrap()),
+        Box::new(ParticleFilter::new(kind, pc, &fcfg, &init, &log.meta, seed).unwrap()),
         &log,
         gps,
         t_end,
@@ -276,7 +297,7 @@ fn single_filter(kind: ParticleKind, gps: GpsMode, t_end: f64) {
     let before = ctx.counts();
     let t = std::time::Instant::now();
     let gpu = run_until(
-        Box::new(GpuParticleFilter::new(kind, &pcfg(0), &fcfg, &init, &log.meta, seed).unwrap()),
+        Box::new(GpuParticleFilter::new(kind, pc, &fcfg, &init, &log.meta, seed).unwrap()),
         &log,
         gps,
         t_end,
