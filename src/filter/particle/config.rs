@@ -183,8 +183,8 @@ pub struct MaprParams {
 /// the draws are what renews the velocity and attitude of the lineages
 /// that carry the unobserved position (quick mission, case 1, N = 1000, 8
 /// filter seeds, submerged position RMSE: beta 0 -> 2.3 m (4 seeds), 0.1
-/// -> 0.78 m, 0.3 -> 0.55 m; 0.5 and 1.0 no better on 4 seeds;
-/// docs/results/mapr-fix).
+/// -> 0.78 m, 0.3 -> 0.55 m; 0.5 and 1.0 no better on 4 seeds; on a
+/// second log 0.86 -> 0.83 m only; docs/results/mapr-fix).
 pub const DEFAULT_MAPR_BETA: f64 = 0.3;
 
 /// MAPR's roughening sigmas when `[particle.mapr] roughen` is `replaced` or

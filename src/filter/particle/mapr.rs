@@ -45,7 +45,8 @@
 //! renew them. Submerged position RMSE against the knobs: no kernel 1.7 m,
 //! `h_opt` 0.78 m, 1.5 `h_opt` 0.57 m (2 `h_opt` > 1 unshrunk diverges);
 //! `beta` 0: 2.3 m, 0.1: 0.78 m, 0.3: 0.55 m (8 seeds), 0.5 and 1: 0.51
-//! and 0.54 m (4 seeds). Roughening every particle at every update
+//! and 0.54 m (4 seeds); on a second log (the tests' in-memory mission)
+//! only 0.86 -> 0.83 m, the runs bimodal (0.11 to 1.24 m). Roughening every particle at every update
 //! (`[particle.mapr] roughen = "all"`; velocity and attitude too) collapsed
 //! the weights; the position alone (5e-3 m) widened the cloud tenfold in
 //! NEES but raised the error (0.78 -> 0.89 m, 8 seeds), so it is off by
