@@ -181,6 +181,7 @@ pub fn after_weight(
         core.step = base.wrapping_add(4);
         core.jitter_all(&Kernel::diagonal(&rough), None);
     }
+    core.ancestors.resize(n, 0);
     record_ancestry(&mut core.ancestors, full, &slots, &anc);
     core.pstats.replaced += slots.len() as u64;
     core.pstats.injected += injected as u64;
@@ -191,10 +192,10 @@ pub fn after_weight(
 /// slot `i` descends from: the full resampling's map (when `full`) composed
 /// with the partial step's (slot `slots[j]` copies `anc[j]`, the others keep
 /// their own). For diagnostics (`examples/pf_diag.rs`); no stage reads it.
-fn record_ancestry(ancestors: &mut Vec<u32>, full: bool, slots: &[u32], anc: &[u32]) {
+fn record_ancestry(ancestors: &mut [u32], full: bool, slots: &[u32], anc: &[u32]) {
     let n = ancestors.len();
     let before: Vec<u32> = if full {
-        ancestors.clone()
+        ancestors.to_vec()
     } else {
         (0..n as u32).collect()
     };
