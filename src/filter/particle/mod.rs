@@ -41,7 +41,8 @@ pub mod stage_clock;
 pub mod upf;
 
 pub use config::{
-    EpfParams, ErrorSigmas, MaprParams, ParticleConfig, ParticleKind, RbpfParams, ResamplePolicy,
+    EpfParams, ErrorSigmas, MaprParams, MaprRoughen, ParticleConfig, ParticleKind, RbpfParams,
+    ResamplePolicy,
 };
 pub use core::ParticleStats;
 pub use filter::ParticleFilter;
