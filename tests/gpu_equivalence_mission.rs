@@ -313,8 +313,31 @@ fn single_filter_with(kind: ParticleKind, gps: GpsMode, t_end: f64, pc: &Particl
     );
     EstimateDiff::of(&gpu, &cpu)
         .assert_within(&format!("{kind} ({gps:?})"), &Bounds::SAME_POPULATION);
-    // One round trip per estimate (10 Hz), never one per IMU step.
-    assert!(trips <= cpu.len() as u64 + 1, "{trips} round trips");
+    // One round trip per estimate (10 Hz) and one per GPS measurement (the
+    // GPS gate reads the position moments back; 1 Hz at the surface), never
+    // one per IMU step.
+    let in_span = |t: f64| t > init.t && t <= t_end;
+    let gps_measurements = match gps {
+        GpsMode::Fix => log
+            .gps_fix
+            .as_ref()
+            .map_or(0, |v| v.iter().filter(|r| in_span(r.t)).count()),
+        GpsMode::Pseudorange => {
+            let mut epochs: Vec<u64> = log.gps.as_ref().map_or(Vec::new(), |v| {
+                v.iter()
+                    .filter(|r| in_span(r.t))
+                    .map(|r| r.t.to_bits())
+                    .collect()
+            });
+            epochs.dedup();
+            epochs.len()
+        }
+    };
+    assert!(
+        trips <= (cpu.len() + gps_measurements) as u64 + 1,
+        "{trips} round trips for {} estimates and {gps_measurements} GPS measurements",
+        cpu.len()
+    );
     assert!(trips * 5 < imu_steps as u64);
 }
 

@@ -297,29 +297,46 @@ pub fn replay(
     nav: &mut Navigator,
     log: &MissionLog,
     output_rate_hz: f64,
-    mut on_progress: impl FnMut(usize, usize),
+    on_progress: impl FnMut(usize, usize),
 ) -> Result<ReplayOutput> {
     let start = Instant::now();
     let mut r = Replayer::new(nav, log, output_rate_hz)?;
-    let mut estimates = Vec::with_capacity(r.expected_estimates());
-    let mut said = 0;
-    while r.advance(nav)? {
-        let est = nav.estimate();
-        r.check_estimate(&est)?;
-        estimates.push(est);
-        let (done, total) = r.progress();
-        if done >= said + 4096 {
-            on_progress(done, total);
-            said = done;
-        }
-    }
-    let (_, total) = r.progress();
-    on_progress(total, total);
+    let estimates = r.run_to_end(nav, on_progress, |_, _, _| Ok(()))?;
     Ok(ReplayOutput {
         estimates,
         steps: nav.stats().imu_samples,
         wall_s: start.elapsed().as_secs_f64(),
     })
+}
+
+impl Replayer {
+    /// Replay to the end of the log: read and check the estimate at each
+    /// output instant, call `on_estimate(navigator, replayer, estimates so
+    /// far)` after each is kept (a snapshot may be taken there), and
+    /// `on_progress(done, total)` about every 4096 samples and at the end.
+    pub fn run_to_end(
+        &mut self,
+        nav: &mut Navigator,
+        mut on_progress: impl FnMut(usize, usize),
+        mut on_estimate: impl FnMut(&Navigator, &Replayer, &[Estimate]) -> Result<()>,
+    ) -> Result<Vec<Estimate>> {
+        let mut estimates = Vec::with_capacity(self.expected_estimates());
+        let mut said = 0;
+        while self.advance(nav)? {
+            let est = nav.estimate();
+            self.check_estimate(&est)?;
+            estimates.push(est);
+            on_estimate(nav, self, &estimates)?;
+            let (done, total) = self.progress();
+            if done >= said + 4096 {
+                on_progress(done, total);
+                said = done;
+            }
+        }
+        let (_, total) = self.progress();
+        on_progress(total, total);
+        Ok(estimates)
+    }
 }
 
 fn log_span(samples: &[SensorSample]) -> f64 {

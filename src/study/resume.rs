@@ -54,16 +54,11 @@ impl Drive<'_> {
         nav: &mut Navigator,
         r: &mut Replayer,
         req: Option<&SnapshotRequest>,
-        mut on_progress: impl FnMut(usize, usize),
+        on_progress: impl FnMut(usize, usize),
     ) -> Result<(Vec<Estimate>, Option<SnapshotTaken>)> {
-        let mut estimates = Vec::with_capacity(r.expected_estimates());
         let mut taken = None;
-        let mut said = 0;
-        while r.advance(nav)? {
-            let est = nav.estimate();
-            r.check_estimate(&est)?;
-            let t = est.t;
-            estimates.push(est);
+        let estimates = r.run_to_end(nav, on_progress, |nav, r, estimates| {
+            let t = estimates.last().map_or(f64::NAN, |e| e.t);
             if let Some(q) = req.filter(|q| taken.is_none() && t >= q.at_s) {
                 self.snapshot(nav, r, t, &q.file)?;
                 taken = Some(SnapshotTaken {
@@ -71,14 +66,8 @@ impl Drive<'_> {
                     row: estimates.len() - 1,
                 });
             }
-            let (done, total) = r.progress();
-            if done >= said + 4096 {
-                on_progress(done, total);
-                said = done;
-            }
-        }
-        let (_, total) = r.progress();
-        on_progress(total, total);
+            Ok(())
+        })?;
         if let (Some(q), None) = (req, taken) {
             return Err(Error::param(
                 "snapshot-at",

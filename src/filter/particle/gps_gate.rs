@@ -106,6 +106,11 @@ pub fn gate(
         return None;
     }
     let moments = position_moments(core);
+    with_gate_state(core, |st| gate_on_moments(st, sensor, pin, &moments))
+}
+
+/// Runs `f` on the CPU filter's [`GateState`].
+fn with_gate_state<R>(core: &mut ParticleCore, f: impl FnOnce(&mut GateState<'_>) -> R) -> R {
     let cfg = core.setup.cfg;
     let mut st = GateState {
         cfg: &cfg,
@@ -115,7 +120,7 @@ pub fn gate(
         stats: &mut core.stats,
         p_ref: &mut core.p_ref,
     };
-    gate_on_moments(&mut st, sensor, pin, &moments)
+    f(&mut st)
 }
 
 /// [`gate`] on given position moments (the GPU engine reads them back):
@@ -154,16 +159,7 @@ pub fn rbpf_rejected(
     match pin {
         Some(Pinned::Position { mean, sigma }) => {
             let fix = fix_test(&position_moments(core), mean, sigma);
-            let cfg = core.setup.cfg;
-            let mut st = GateState {
-                cfg: &cfg,
-                kind: core.kind.name(),
-                t: core.t,
-                glitch: &mut core.glitch,
-                stats: &mut core.stats,
-                p_ref: &mut core.p_ref,
-            };
-            rejected(&mut st, sensor, &fix, nis, threshold)
+            with_gate_state(core, |st| rejected(st, sensor, &fix, nis, threshold))
         }
         _ => UpdateOutcome::Rejected {
             sensor,
