@@ -551,7 +551,7 @@ fn draw_figures(
             written.extend(chart.write(&fig.join(format!("case{case}_nees")))?);
         }
     }
-    written.extend(accuracy_vs_n(&fig, cells, &labels)?);
+    written.extend(accuracy_vs_n(&fig, cells)?);
     Ok(written)
 }
 
@@ -621,7 +621,7 @@ fn bin_seconds(t: &[f64]) -> f64 {
 
 /// Submerged position RMSE against N for each particle filter and case that
 /// ran at two or more N.
-fn accuracy_vs_n(fig: &Path, cells: &[CellSummary], labels: &[String]) -> Result<Vec<PathBuf>> {
+fn accuracy_vs_n(fig: &Path, cells: &[CellSummary]) -> Result<Vec<PathBuf>> {
     let mut groups: BTreeMap<(u32, String), Vec<&CellSummary>> = BTreeMap::new();
     for c in cells {
         if c.cell.particles.is_some() {
@@ -635,6 +635,11 @@ fn accuracy_vs_n(fig: &Path, cells: &[CellSummary], labels: &[String]) -> Result
     if groups.is_empty() {
         return Ok(Vec::new());
     }
+    // one colour per filter (the case is told by the dash), so that no two
+    // filters of a figure share a colour
+    let mut filters: Vec<&String> = groups.keys().map(|(_, f)| f).collect();
+    filters.sort();
+    filters.dedup();
     let mut curves = Vec::new();
     for ((case, filter), v) in &groups {
         let mut pts = Vec::new();
@@ -645,11 +650,11 @@ fn accuracy_vs_n(fig: &Path, cells: &[CellSummary], labels: &[String]) -> Result
                 bars.push((n as f64, m.mean, if m.se.is_finite() { m.se } else { 0.0 }));
             }
         }
-        let base = color_of(labels, &v[0].cell.label());
+        let k = filters.iter().position(|f| *f == filter).unwrap_or(0);
         curves.push(Curve {
             label: format!("{filter}, case {case}"),
             points: pts,
-            color: base + (*case as usize - 1) * 3,
+            color: k,
             dashed: *case == 2,
             error_bars: bars,
         });

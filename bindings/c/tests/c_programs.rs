@@ -88,6 +88,8 @@ fn replay_c_writes_the_cli_estimate_rows() {
         let want = run_log(&log, &spec, |_, _| {}).expect("run_log").rows;
         let out = tmp.path().join(format!("{filter}.csv"));
         let run = Command::new(&exe)
+            .env("LD_LIBRARY_PATH", lib_dir())
+            .env("LD_LIBRARY_PATH", lib_dir())
             .arg(tmp.path().join("log"))
             .arg(filter)
             .arg(&out)
