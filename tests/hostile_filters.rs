@@ -18,20 +18,8 @@ use particle_util::{init_from_truth, mission, run_and_score, samples};
 /// The filters the glitch test runs (the five).
 const GLITCH_FILTERS: [&str; 5] = ["ekf", "eskf", "bootstrap", "mapr", "rbpf"];
 
-/// Every CPU filter (snapshot tests).
-const ALL_FILTERS: [&str; 11] = [
-    "ekf",
-    "ukf",
-    "eskf",
-    "bootstrap",
-    "regularized",
-    "mcl",
-    "auxiliary",
-    "mapr",
-    "rbpf",
-    "epf",
-    "upf",
-];
+/// Every CPU filter (snapshot tests): every name `--filter` accepts.
+const ALL_FILTERS: [&str; 11] = auvnav::study::run::FILTER_NAMES;
 
 /// Particles per filter: small, the tests are short.
 const N: usize = 200;

@@ -176,19 +176,7 @@ fn check_restores(
 #[test]
 fn every_cpu_filter_restores_byte_identically() {
     let log = quick_log();
-    for filter in [
-        "ekf",
-        "ukf",
-        "eskf",
-        "bootstrap",
-        "regularized",
-        "mcl",
-        "auxiliary",
-        "mapr",
-        "rbpf",
-        "epf",
-        "upf",
-    ] {
+    for filter in auvnav::study::run::FILTER_NAMES {
         let n = if matches!(filter, "epf" | "upf") {
             "20"
         } else {
