@@ -98,16 +98,11 @@ fn gpu_filters_gate_the_glitch_and_cross_the_gap_as_the_cpu() {
     }
     let log = faulted();
     for kind in [ParticleKind::Bootstrap, ParticleKind::Mapr] {
-        // KNOWN DEFECT (open): with MAPR's issue-15 default beta = 0.3 the
-        // GPU and CPU MAPR take the same gate decisions on this log but part
-        // by 1.05 m at the glitch's undo (t = 25 s); with the textbook
-        // beta = 0.1 they stay twins. Until that is found, MAPR is checked
-        // here with beta = 0.1 (the clean-log equivalence of the default
-        // runs in gpu_equivalence_mission.rs).
-        let mut cfg = FilterConfig::default();
-        if kind == ParticleKind::Mapr {
-            cfg.particle.mapr.beta = 0.1;
-        }
+        // the defaults (MAPR's beta = 0.3 included): both gates read the
+        // same f32 mean, so the resets shift both references by the same
+        // bits (with an f64 mean on the CPU side the MAPR twins parted by
+        // 1.05 m after the glitch's undo)
+        let cfg = FilterConfig::default();
         let (cpu, gpu) = pair(kind, &log, &cfg);
         let (a, na) = run(cpu, &log);
         let (b, nb) = run(gpu, &log);

@@ -25,6 +25,7 @@ use nalgebra::{Matrix3, Vector3};
 use super::core::ParticleCore;
 use crate::backend::cpu::inject::Pinned;
 use crate::backend::cpu::kf::{sym, LP};
+use crate::backend::cpu::reduce::position_mean;
 use crate::backend::cpu::store::IP;
 use crate::filter::api::{FilterStats, SensorKind, UpdateOutcome};
 use crate::filter::config::FilterConfig;
@@ -41,12 +42,22 @@ pub fn is_gps(sensor: SensorKind) -> bool {
 /// Kalman position covariance added.
 pub fn position_moments(core: &ParticleCore) -> (Vector3<f64>, Matrix3<f64>) {
     let rows = [0, 1, 2].map(|c| core.p.comp(IP + c));
-    let mut m = Vector3::zeros();
-    for (i, &w) in core.w.iter().enumerate() {
-        for c in 0..3 {
-            m[c] += f64::from(w) * f64::from(rows[c][i]);
+    // the mean as the GPU reduces it (its CPU twin), so that the GPU
+    // filter's gate, which reads that mean back, finds the same innovation
+    // and a reset shifts both references by the same bits
+    let stacked: Vec<f32> = rows.iter().flat_map(|r| r.iter().copied()).collect();
+    let m = match position_mean(&core.w, &stacked) {
+        Some(d) => Vector3::from(d.map(f64::from)),
+        None => {
+            let mut m = Vector3::zeros();
+            for (i, &w) in core.w.iter().enumerate() {
+                for c in 0..3 {
+                    m[c] += f64::from(w) * f64::from(rows[c][i]);
+                }
+            }
+            m
         }
-    }
+    };
     let mut cov = Matrix3::zeros();
     for (i, &w) in core.w.iter().enumerate() {
         let e = Vector3::from([0, 1, 2].map(|c| f64::from(rows[c][i]) - m[c]));
