@@ -22,6 +22,7 @@ use nalgebra::{Matrix3, Vector3};
 use super::batch::GpuParticleBatch;
 use crate::backend::cpu::inject::Pinned;
 use crate::filter::api::{SensorKind, UpdateOutcome};
+use crate::filter::kalman::chi2::gate_threshold;
 use crate::filter::particle::gps_gate::{self, GateState};
 use crate::log::ImuRow;
 use crate::{Error, Result};
@@ -41,6 +42,11 @@ impl GpuParticleBatch {
                 .iter()
                 .any(|p| matches!(p, Some(Pinned::Position { .. })))
         {
+            return Ok(None);
+        }
+        // a gate switched off ([gates] sigma 0 or infinite) needs no read-back
+        let threshold = gate_threshold(self.setup.cfg.gates.sigmas(sensor), 3);
+        if !threshold.is_finite() {
             return Ok(None);
         }
         let moments = self.position_moments()?;
