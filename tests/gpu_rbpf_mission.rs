@@ -217,3 +217,113 @@ fn gpu_rbpf_snapshots_restore_byte_identically() {
         .expect_err("a GPU snapshot into a CPU filter");
     assert!(err.to_string().contains("@gpu"), "{err}");
 }
+
+/// Drive `f` directly (no Navigator) through `samples` up to `t_end`:
+/// predictions by each IMU row's `dt`, updates by the other rows, an
+/// estimate after every 10th IMU row; the estimates and the update count.
+fn drive(f: &mut dyn Filter, samples: &[SensorSample], t_end: f64) -> (Vec<Estimate>, u64) {
+    use auvnav::filter::api::Measurement;
+    let (mut out, mut updates, mut imu, mut t) = (Vec::new(), 0u64, 0u64, f.time());
+    for s in samples.iter().take_while(|s| s.t() <= t_end) {
+        let m = match s {
+            SensorSample::Imu(r) => {
+                f.predict(r, r.t - t).expect("predict");
+                t = r.t;
+                imu += 1;
+                if imu % 10 == 0 {
+                    out.push(f.estimate());
+                }
+                continue;
+            }
+            SensorSample::Compass(r) => Measurement::Compass(r),
+            SensorSample::Dvl(r) => Measurement::Dvl(r),
+            SensorSample::GpsFix(r) => Measurement::GpsFix(r),
+            SensorSample::Depth(r) => Measurement::Depth(r),
+            SensorSample::Gps(_) => continue,
+        };
+        f.update(&m).expect("update");
+        updates += 1;
+    }
+    (out, updates)
+}
+
+/// The device-resident population (`filter::particle::gpu::rbpf_stages`):
+/// over the first 60 s of the quick mission (N = 256, estimates at 10 Hz)
+/// the GPU filter's estimates equal the CPU filter's (within the mission
+/// test's bounds; bit for bit on lavapipe), and the words it moves between
+/// host and device stay within the design's budget: per linear update the
+/// N NIS values down, the N log-weights up and down; per compass stage the
+/// N likelihoods down; per resampling the 16 N state words down and up and
+/// the N ancestors up; per estimate the N weights and a 3-word reference
+/// move up, the 16 N state words and the 46-word mean covariance down; so
+/// at most an eighth of the 122 N words a measurement that the filter moved
+/// when every update read the whole population back (about a tenth on this
+/// stretch).
+#[test]
+fn gpu_rbpf_keeps_its_covariances_on_the_device() {
+    if gpu_or_skip().is_none() {
+        return;
+    }
+    const N: usize = 256;
+    let log = mission(false, 1);
+    let fcfg = FilterConfig::default();
+    let init = init_from_truth(&log, &fcfg);
+    let pcfg = ParticleConfig {
+        particles: N,
+        ..ParticleConfig::default()
+    };
+    let all = samples(&log, init.t);
+    let t_end = init.t + 60.0;
+    let mut cpu_f = ParticleFilter::new(ParticleKind::Rbpf, &pcfg, &fcfg, &init, &log.meta, 3)
+        .expect("cpu rbpf");
+    let mut gpu_f = GpuRbpfFilter::new(&pcfg, &fcfg, &init, &log.meta, 3).expect("gpu rbpf");
+    let (cpu, updates) = drive(&mut cpu_f, &all, t_end);
+    let (gpu, _) = drive(&mut gpu_f, &all, t_end);
+    assert_eq!(cpu.len(), gpu.len());
+    let identical = cpu.iter().zip(&gpu).filter(|(a, b)| a == b).count();
+    let dp = cpu
+        .iter()
+        .zip(&gpu)
+        .map(|(a, b)| (a.pos - b.pos).norm())
+        .fold(0.0f64, f64::max);
+    let ps = gpu_f.particle_stats().expect("stats");
+    assert_eq!(
+        ps,
+        Filter::particle_stats(&cpu_f).expect("stats"),
+        "the filters took different decisions"
+    );
+    let tr = gpu_f.traffic();
+    let n = N as u64;
+    let (e, r) = (cpu.len() as u64, ps.resamples);
+    // every update's worst case is the compass's with all its stages
+    let stages = u64::from(pcfg.rbpf.progressive_stages.max(1));
+    let budget_down = updates * stages * 2 * n + r * 16 * n + e * (16 * n + 46);
+    let budget_up = updates * stages * n + r * 17 * n + e * (n + 3) + 61 * n;
+    let before = updates * 122 * n;
+    eprintln!(
+        "rbpf@gpu, 60 s, N = {N}: {updates} updates, {r} resamplings, {e} estimates; \
+         {identical} of {} estimates identical, max |dp| {dp:.2e} m; words up {} down {} \
+         ({:.1} N a measurement, against 122 N), round trips {}",
+        cpu.len(),
+        tr.words_up,
+        tr.words_down,
+        (tr.words_up + tr.words_down) as f64 / (updates * n) as f64,
+        tr.round_trips
+    );
+    assert!(dp <= 1e-3, "position differs by {dp:e} m");
+    assert!(
+        tr.words_down <= budget_down,
+        "{} words down > {budget_down}",
+        tr.words_down
+    );
+    assert!(
+        tr.words_up <= budget_up,
+        "{} words up > {budget_up}",
+        tr.words_up
+    );
+    assert!(
+        8 * (tr.words_up + tr.words_down) <= before,
+        "{} words moved, not an eighth of {before}",
+        tr.words_up + tr.words_down
+    );
+}

@@ -212,10 +212,12 @@ pub fn time_gpu(
         }
     }
     if kind == ParticleKind::Rbpf {
-        // its measurement-rate stages run on the host on the read-back
-        // population (`GpuRbpfFilter`): the kernel clock sees only the
-        // prediction, so there is no device figure of the update, no
-        // device floor and no H100 step to predict from the kernels
+        // its updates are device kernels and host stages on read-back
+        // N-word vectors and 16-word states (`gpu::rbpf_stages`: the
+        // ancestors, the Liu-West kernel, the transfers): the kernel clock
+        // sees only the device's part, so there is no device figure of the
+        // update, no device floor and no H100 step to predict from the
+        // kernels
         rec.weight_mix_ns = None;
         rec.resample_ns = None;
         rec.weight_ns = None;

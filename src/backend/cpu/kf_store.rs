@@ -5,8 +5,8 @@
 //! The Kalman means live in the particle store's velocity, position and
 //! accelerometer-bias slots ([`super::store`]).
 
-use super::estimate::tree_sum_many;
 use super::kf::NSYM;
+use super::reduce::{segmented_sum, weighted_means_rows};
 use super::{for_each_item, CHUNK};
 use crate::{Error, Result};
 
@@ -40,6 +40,19 @@ impl KfChunkMut<'_> {
         for (e, v) in self.c.iter_mut().enumerate() {
             v[j] = p[e];
         }
+    }
+}
+
+/// The packed weighted mean from the weight sum `wsum` (one segment) and
+/// the element means `means()` (computed only for a positive finite sum):
+/// zero when the sum is zero or not finite.
+pub fn weighted_mean_from(wsum: &[f32], means: impl FnOnce() -> Vec<f32>) -> [f32; NSYM] {
+    match wsum.first() {
+        Some(&s) if s > 0.0 && s.is_finite() => {
+            let m = means();
+            std::array::from_fn(|e| m.get(e).copied().unwrap_or(0.0))
+        }
+        _ => [0.0; NSYM],
     }
 }
 
@@ -119,23 +132,17 @@ impl KfStore {
         Ok(())
     }
 
-    /// `sum_i w_i P_i / sum_i w_i`, packed, by the fixed reduction tree of
-    /// [`tree_sum_many`]; zero for a zero total weight.
+    /// `sum_i w_i P_i / sum_i w_i`, packed, in the GPU's order (the weight
+    /// sum by [`segmented_sum`], the element means by
+    /// [`weighted_means_rows`]: the twins of the device's reduction,
+    /// `gpu::reduce::WeightedMeans`); zero for a zero or non-finite total
+    /// weight.
     pub fn weighted_mean(&self, w: &[f32]) -> [f32; NSYM] {
-        let s = tree_sum_many(self.n, 1 + NSYM, |start, len, rows| {
-            let block = rows.len() / (1 + NSYM);
-            for t in 0..len {
-                let wi = w[start + t];
-                rows[t] = wi;
-                for e in 0..NSYM {
-                    rows[(1 + e) * block + t] = wi * self.c[e][start + t];
-                }
-            }
-        });
-        if !(s[0] > 0.0 && s[0].is_finite()) {
-            return [0.0; NSYM];
-        }
-        std::array::from_fn(|e| s[1 + e] / s[0])
+        let wsum = segmented_sum(w, self.n, 1);
+        weighted_mean_from(&wsum, || {
+            let rows: Vec<&[f32]> = self.c.iter().map(Vec::as_slice).collect();
+            weighted_means_rows(w, &wsum, &rows, self.n)
+        })
     }
 
     /// The store as bit patterns, element-major (for snapshots).

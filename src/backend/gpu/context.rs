@@ -589,6 +589,11 @@ impl GpuContext {
         Ok(())
     }
 
+    /// Records the zeroing of the whole of `buf` (no upload).
+    pub fn clear(&self, rec: &mut Recorder, buf: &GpuBuffer) {
+        rec.encoder.clear_buffer(&buf.raw, 0, None);
+    }
+
     /// Submits the recorded command buffer (no wait).
     pub fn submit(&self, rec: Recorder) -> Result<()> {
         self.check()?;

@@ -256,19 +256,103 @@ fn channel_groups(dims: Dims, channels: u32) -> Result<Dims> {
     Ok(Dims { groups, ..dims })
 }
 
+/// Weighted means of the rows of a structure-of-arrays buffer (twin:
+/// `cpu::reduce::weighted_means_rows`): means at `c * segments + b`.
+#[derive(Debug)]
+pub struct WeightedMeans {
+    first: Step,
+    sums: Reduction,
+    last: Step,
+    _partials: GpuBuffer,
+    means: GpuBuffer,
+}
+
+impl WeightedMeans {
+    /// Plans the means of `rows` (`components` rows of `segments * n`)
+    /// under `weights` with segment sums `wsum`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        ctx: &GpuContext,
+        k: &Kernels,
+        weights: &GpuBuffer,
+        wsum: &GpuBuffer,
+        rows: &GpuBuffer,
+        n: u32,
+        segments: u32,
+        components: u32,
+    ) -> Result<WeightedMeans> {
+        let dims = Dims::blocked(n, segments, MOMENT_BLOCK)?;
+        let partials = ctx.storage(
+            "mean partials",
+            u64::from(dims.groups) * u64::from(components),
+        )?;
+        let first = Step::new(
+            ctx,
+            k,
+            KernelId::MomentsMean,
+            moment_params(channel_groups(dims, components)?, components, n * segments),
+            &[weights, rows, &partials],
+        )?;
+        let sums = Reduction::collapse_sums(ctx, k, &partials, dims.blocks, components * segments)?;
+        let means = ctx.storage("means", u64::from(components * segments))?;
+        let last = Step::new(
+            ctx,
+            k,
+            KernelId::MomentsFinalize,
+            finalize_params(components, segments, n * segments)?,
+            &[sums.result_or(&partials), wsum, &means],
+        )?;
+        Ok(WeightedMeans {
+            first,
+            sums,
+            last,
+            _partials: partials,
+            means,
+        })
+    }
+
+    /// Means, `components * segments`.
+    pub fn means(&self) -> &GpuBuffer {
+        &self.means
+    }
+
+    /// Records the passes.
+    pub fn record(&self, ctx: &GpuContext, k: &Kernels, rec: &mut Recorder) -> Result<()> {
+        self.first.record(ctx, k, rec)?;
+        self.sums.record(ctx, k, rec)?;
+        self.last.record(ctx, k, rec)
+    }
+}
+
+/// The parameters of a moments pass over `channels` channels of rows
+/// `stride` apart.
+fn moment_params(dims: Dims, channels: u32, stride: u32) -> KernelParams {
+    KernelParams {
+        components: channels,
+        stride,
+        ..KernelParams::with_dims(dims)
+    }
+}
+
+/// The parameters of `moments_finalize` over `channels` channels.
+fn finalize_params(channels: u32, segments: u32, stride: u32) -> Result<KernelParams> {
+    Ok(moment_params(
+        Dims::elementwise(channels, segments)?,
+        channels,
+        stride,
+    ))
+}
+
 /// Weighted mean and covariance of a structure-of-arrays state (twin:
 /// `cpu::reduce::weighted_moments`): means at `c * segments + b`, the upper
 /// triangle of the covariance at `q * segments + b`.
 #[derive(Debug)]
 pub struct Moments {
-    mean_first: Step,
-    mean_sums: Reduction,
-    mean_final: Step,
+    mean: WeightedMeans,
     cov_first: Step,
     cov_sums: Reduction,
     cov_final: Step,
-    _partials: [GpuBuffer; 2],
-    means: GpuBuffer,
+    _partials: GpuBuffer,
     cov: GpuBuffer,
 }
 
@@ -289,42 +373,14 @@ impl Moments {
         let pairs = components * (components + 1) / 2;
         let dims = Dims::blocked(n, segments, MOMENT_BLOCK)?;
         let stride = n * segments;
-        let params = |dims: Dims, channels: u32| KernelParams {
-            components: channels,
-            stride,
-            ..KernelParams::with_dims(dims)
-        };
-        let mean_part = ctx.storage(
-            "mean partials",
-            u64::from(dims.groups) * u64::from(components),
-        )?;
-        let mean_first = Step::new(
-            ctx,
-            k,
-            KernelId::MomentsMean,
-            params(channel_groups(dims, components)?, components),
-            &[weights, state, &mean_part],
-        )?;
-        let mean_sums =
-            Reduction::collapse_sums(ctx, k, &mean_part, dims.blocks, components * segments)?;
-        let means = ctx.storage("means", u64::from(components * segments))?;
-        let fin = |channels: u32| -> Result<KernelParams> {
-            Ok(params(Dims::elementwise(channels, segments)?, channels))
-        };
-        let mean_final = Step::new(
-            ctx,
-            k,
-            KernelId::MomentsFinalize,
-            fin(components)?,
-            &[mean_sums.result_or(&mean_part), wsum, &means],
-        )?;
+        let mean = WeightedMeans::new(ctx, k, weights, wsum, state, n, segments, components)?;
         let cov_part = ctx.storage("cov partials", u64::from(dims.groups) * u64::from(pairs))?;
         let cov_first = Step::new(
             ctx,
             k,
             KernelId::MomentsCov,
-            params(channel_groups(dims, pairs)?, components),
-            &[weights, state, &means, &cov_part],
+            moment_params(channel_groups(dims, pairs)?, components, stride),
+            &[weights, state, mean.means(), &cov_part],
         )?;
         let cov_sums = Reduction::collapse_sums(ctx, k, &cov_part, dims.blocks, pairs * segments)?;
         let cov = ctx.storage("covariance", u64::from(pairs * segments))?;
@@ -332,25 +388,22 @@ impl Moments {
             ctx,
             k,
             KernelId::MomentsFinalize,
-            fin(pairs)?,
+            finalize_params(pairs, segments, stride)?,
             &[cov_sums.result_or(&cov_part), wsum, &cov],
         )?;
         Ok(Moments {
-            mean_first,
-            mean_sums,
-            mean_final,
+            mean,
             cov_first,
             cov_sums,
             cov_final,
-            _partials: [mean_part, cov_part],
-            means,
+            _partials: cov_part,
             cov,
         })
     }
 
     /// Means, `components * segments`.
     pub fn means(&self) -> &GpuBuffer {
-        &self.means
+        self.mean.means()
     }
 
     /// Covariance upper triangles, `pairs * segments`.
@@ -360,9 +413,7 @@ impl Moments {
 
     /// Records the mean and covariance passes.
     pub fn record(&self, ctx: &GpuContext, k: &Kernels, rec: &mut Recorder) -> Result<()> {
-        self.mean_first.record(ctx, k, rec)?;
-        self.mean_sums.record(ctx, k, rec)?;
-        self.mean_final.record(ctx, k, rec)?;
+        self.mean.record(ctx, k, rec)?;
         self.cov_first.record(ctx, k, rec)?;
         self.cov_sums.record(ctx, k, rec)?;
         self.cov_final.record(ctx, k, rec)

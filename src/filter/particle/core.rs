@@ -23,6 +23,7 @@ use super::stage_clock::{self, FilterStage, StageClock};
 use crate::backend::cpu::estimate::{argmax, weighted_moments, Moments};
 use crate::backend::cpu::gather::gather;
 use crate::backend::cpu::jitter::{gather_jitter, h_opt, jitter, Kernel};
+use crate::backend::cpu::kf::NSYM;
 use crate::backend::cpu::kf_store::KfStore;
 use crate::backend::cpu::normalize::{normalize, normalize_ess};
 use crate::backend::cpu::propagate::{propagate, ImuStep, PropagateParams};
@@ -101,6 +102,12 @@ pub struct ParticleCore {
     /// queued for it instead of propagated here; `None` (the default)
     /// propagates on the CPU.
     pub deferred: Option<Vec<ImuStep>>,
+    /// Rao-Blackwellised filter whose Kalman covariances live on a device
+    /// ([`super::gpu::rbpf_stages::DeviceStages`]): `kf` on the host is a
+    /// mirror refreshed when read, and a resampling gathers the particle
+    /// store only (the device gathers the covariances by the same
+    /// ancestors). False (the default): the host's `kf` is the filter's.
+    pub kf_on_device: bool,
 }
 
 /// The error-space covariance (`n_err x n_err`, row-major, over `[dv, dp,
@@ -258,6 +265,7 @@ impl ParticleCore {
             clock: None,
             fused: true,
             deferred: None,
+            kf_on_device: false,
         };
         core.set_anchor();
         Ok(core)
@@ -419,7 +427,7 @@ impl ParticleCore {
             )?,
         }
         std::mem::swap(&mut self.p, &mut self.spare);
-        if let Some((kf, spare)) = self.kf.as_mut() {
+        if let Some((kf, spare)) = self.kf.as_mut().filter(|_| !self.kf_on_device) {
             KfStore::gather(kf, &self.ancestors, spare)?;
             std::mem::swap(kf, spare);
         }
@@ -515,9 +523,17 @@ impl ParticleCore {
 
     /// The estimate: weighted mean and covariance (see [`Moments`]).
     pub fn estimate(&self) -> Estimate {
+        let kalman = self.kf.as_ref().map(|(kf, _)| kf.weighted_mean(&self.w));
+        self.estimate_with(kalman.as_ref())
+    }
+
+    /// [`Self::estimate`] with the weighted mean of the Rao-Blackwellised
+    /// filter's Kalman covariances given (packed; computed where the
+    /// covariances live), `None` for a filter without them.
+    pub fn estimate_with(&self, kalman_mean: Option<&[f32; NSYM]>) -> Estimate {
         let mut m = self.moments_with(&self.w);
-        if let Some((kf, _)) = &self.kf {
-            super::rbpf::add_kalman_covariance(&mut m, &kf.weighted_mean(&self.w));
+        if let Some(mean_p) = kalman_mean {
+            super::rbpf::add_kalman_covariance(&mut m, mean_p);
         }
         let n_err = m.n_err;
         let c = |a: usize, b: usize| f64::from(m.cov[a * n_err + b]);

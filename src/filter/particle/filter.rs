@@ -29,8 +29,10 @@
 use super::config::{ParticleConfig, ParticleKind};
 use super::core::{CoreState, ParticleCore};
 use super::plan::UpdatePlan;
+use super::rbpf_stages::{HostStages, RbpfStages};
 use super::stage_clock::{self, FilterStage, StageClock};
 use super::{auxiliary, depth_gate, gps_gate, rbpf, staged};
+use crate::backend::cpu::kf::NSYM;
 use crate::filter::admit::admit;
 use crate::filter::api::ParticleStats;
 use std::sync::Mutex;
@@ -159,7 +161,49 @@ impl ParticleFilter {
         }
     }
 
-    fn apply(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {
+    /// [`Filter::update`] with the Rao-Blackwellised filter's per-particle
+    /// stages on `stages` ([`HostStages`] is the CPU's; the GPU filter
+    /// passes its device's, [`super::gpu::GpuRbpfFilter`]). The other
+    /// kinds ignore `stages`.
+    pub fn update_with(
+        &mut self,
+        m: &Measurement<'_>,
+        stages: &mut dyn RbpfStages,
+    ) -> Result<UpdateOutcome> {
+        let t0 = stage_clock::start(&self.core.clock);
+        self.settle();
+        let outcome = self.apply(m, stages)?;
+        stage_clock::stop(&mut self.core.clock, FilterStage::Update, t0);
+        self.core.stats.record(&outcome);
+        Ok(outcome)
+    }
+
+    /// [`Filter::estimate`] with the weighted mean of the Kalman
+    /// covariances given (the GPU filter reduces them on the device,
+    /// [`super::gpu::GpuRbpfFilter`]), the population's moments from the
+    /// host's store.
+    pub fn estimate_with(&self, kalman_mean: &[f32; NSYM]) -> Estimate {
+        self.estimate_shifting(self.core.estimate_with(Some(kalman_mean)))
+    }
+
+    /// Decides the reference move of estimate `e` (see the module docs).
+    fn estimate_shifting(&self, e: Estimate) -> Estimate {
+        let mut shifts = self.shifts.lock();
+        let rows = self.core.shifted_positions(&shifts);
+        if let Some(d) = position_mean(&self.core.w, &rows) {
+            shifts.push(d);
+        }
+        e
+    }
+
+    /// The reference moves (m, NED, in order) decided by estimates and
+    /// not yet applied to the population (the next call that changes it
+    /// applies them).
+    pub fn pending_shifts(&self) -> Vec<[f32; 3]> {
+        self.shifts.lock().clone()
+    }
+
+    fn apply(&mut self, m: &Measurement<'_>, stages: &mut dyn RbpfStages) -> Result<UpdateOutcome> {
         let sensor = m.sensor();
         let core = &mut self.core;
         if let Err(refused) = admit(&core.setup.cfg.sensors, m, &mut core.stats) {
@@ -173,7 +217,7 @@ impl ParticleFilter {
             Err(reason) => return Ok(UpdateOutcome::Skipped { sensor, reason }),
         };
         if core.kind == ParticleKind::Rbpf {
-            if let Some(outcome) = rbpf::gate(core, &inp, sensor, pin.as_ref()) {
+            if let Some(outcome) = rbpf::gate(core, &inp, sensor, pin.as_ref(), stages)? {
                 return Ok(outcome);
             }
         } else if gps_gate::is_gps(sensor) {
@@ -188,7 +232,7 @@ impl ParticleFilter {
         let weighted = match core.kind {
             ParticleKind::Auxiliary => auxiliary::update(core, &inp, &self.plan, base)?,
             ParticleKind::Rbpf => {
-                rbpf::weigh(core, &inp);
+                rbpf::weigh(core, &inp, stages)?;
                 None
             }
             _ => {
@@ -204,7 +248,12 @@ impl ParticleFilter {
         };
         stage_clock::stop(&mut core.clock, FilterStage::Normalise, t0);
         let t0 = stage_clock::start(&core.clock);
-        staged::after_weight(core, &self.plan, base, decision, pin.as_ref())?;
+        if core.kind == ParticleKind::Rbpf {
+            let (ess, degenerate, _) = decision;
+            rbpf::after_weight(core, ess, degenerate, stages)?;
+        } else {
+            staged::after_weight(core, &self.plan, base, decision, pin.as_ref())?;
+        }
         stage_clock::stop(&mut core.clock, FilterStage::After, t0);
         core.end_update(base);
         core.set_anchor();
@@ -247,22 +296,11 @@ impl Filter for ParticleFilter {
     }
 
     fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {
-        let t0 = stage_clock::start(&self.core.clock);
-        self.settle();
-        let outcome = self.apply(m)?;
-        stage_clock::stop(&mut self.core.clock, FilterStage::Update, t0);
-        self.core.stats.record(&outcome);
-        Ok(outcome)
+        self.update_with(m, &mut HostStages)
     }
 
     fn estimate(&self) -> Estimate {
-        let e = self.core.estimate();
-        let mut shifts = self.shifts.lock();
-        let rows = self.core.shifted_positions(&shifts);
-        if let Some(d) = position_mean(&self.core.w, &rows) {
-            shifts.push(d);
-        }
-        e
+        self.estimate_shifting(self.core.estimate())
     }
 
     fn stats(&self) -> &FilterStats {

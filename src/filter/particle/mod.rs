@@ -42,6 +42,7 @@ pub mod mapr;
 pub mod mcl;
 pub mod plan;
 pub mod rbpf;
+pub mod rbpf_stages;
 pub mod regularized;
 pub mod setup;
 pub mod stage_clock;

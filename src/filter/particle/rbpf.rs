@@ -14,6 +14,14 @@
 //! | resample | when `N_eff < ess_threshold N`, particles and covariances together | [`crate::backend::cpu::kf_store`] |
 //! | kernel | Liu-West move of the attitudes and gyro biases after every resampling and between progressive stages | [`crate::backend::cpu::rbpf_kernel`] |
 //!
+//! The per-particle stages of the updates (the gate's dry run, the Kalman
+//! updates, the compass likelihood, the resampling of particles and
+//! covariances) run on an engine, [`RbpfStages`]: the host's twins above
+//! ([`super::rbpf_stages::HostStages`]) or the device's kernels with the
+//! population resident there ([`super::gpu::rbpf_stages::DeviceStages`]);
+//! the decisions in this file (gate, tempering exponents, resampling,
+//! Liu-West kernel) are the same code for both.
+//!
 //! The model, and where it is approximated:
 //! - Attitude dynamics: the particles draw the gyro noise and integrate
 //!   `omega_imu - b_g + n_g` with the bootstrap's kinematic step; the drawn
@@ -74,11 +82,8 @@ use crate::backend::cpu::kf_store::KfStore;
 use crate::backend::cpu::normalize::normalize;
 use crate::backend::cpu::propagate::ImuStep;
 use crate::backend::cpu::rbpf_kernel::{rbpf_kernel, RbpfKernel, KMAX};
-use crate::backend::cpu::rbpf_update::{
-    helmert, rbpf_min_nis, rbpf_update, PseudorangeRows, RbpfObs,
-};
+use crate::backend::cpu::rbpf_update::{helmert, PseudorangeRows, RbpfObs};
 use crate::backend::cpu::store::Particles;
-use crate::backend::cpu::weight::weight;
 use crate::backend::cpu::weight::WeightInput;
 use crate::backend::cpu::RngKey;
 use crate::filter::api::{SensorKind, UpdateOutcome};
@@ -89,6 +94,7 @@ use crate::particles::state::{StateModel, IBG, IQ};
 use crate::Result;
 
 use super::config::ParticleConfig;
+use super::rbpf_stages::RbpfStages;
 
 /// The initial population: attitudes drawn from `init`'s attitude
 /// covariance and gyro biases from zero with `[initial] sigma_gyro_bias`;
@@ -207,12 +213,17 @@ pub fn observation(inp: &WeightInput) -> Option<RbpfObs> {
     })
 }
 
-/// Weigh the population by the measurement: the Kalman updates and their
-/// innovation likelihoods, or the compass likelihood of the attitudes.
-pub fn weigh(core: &mut ParticleCore, inp: &WeightInput) {
-    match (observation(inp), core.kf.as_mut()) {
-        (Some(obs), Some((kf, _))) => rbpf_update(&mut core.p, kf, &mut core.logw, &obs),
-        _ => compass_update(core, inp),
+/// Weigh the population by the measurement on `stages`: the Kalman
+/// updates and their innovation likelihoods, or the compass likelihood of
+/// the attitudes.
+pub fn weigh(
+    core: &mut ParticleCore,
+    inp: &WeightInput,
+    stages: &mut dyn RbpfStages,
+) -> Result<()> {
+    match observation(inp) {
+        Some(obs) => stages.kalman_update(core, &obs),
+        None => compass_update(core, inp, stages),
     }
 }
 
@@ -240,26 +251,30 @@ pub fn gate(
     inp: &WeightInput,
     sensor: SensorKind,
     pin: Option<&Pinned>,
-) -> Option<UpdateOutcome> {
-    let obs = observation(inp)?;
+    stages: &mut dyn RbpfStages,
+) -> Result<Option<UpdateOutcome>> {
+    let Some(obs) = observation(inp) else {
+        return Ok(None);
+    };
     let threshold = gate_threshold(core.setup.cfg.gates.sigmas(sensor), dim(&obs));
-    let (kf, _) = core.kf.as_ref()?;
-    if !threshold.is_finite() {
-        return None;
+    if core.kf.is_none() || !threshold.is_finite() {
+        return Ok(None);
     }
-    let nis = f64::from(rbpf_min_nis(&core.p, kf, &obs));
+    let nis = f64::from(stages.min_nis(core, &obs)?);
     let key = sensor.name();
     if nis <= threshold {
         core.rejected_since.remove(key);
         if super::gps_gate::is_gps(sensor) {
             core.glitch.accepted();
         }
-        return None;
+        return Ok(None);
     }
     if super::gps_gate::is_gps(sensor) {
-        return Some(super::gps_gate::rbpf_rejected(
+        // the glitch test reads the positions' moments
+        stages.state_to_host(core)?;
+        return Ok(Some(super::gps_gate::rbpf_rejected(
             core, sensor, pin, nis, threshold,
-        ));
+        )));
     }
     let t = core.t;
     let since = *core.rejected_since.entry(key.to_string()).or_insert(t);
@@ -270,22 +285,23 @@ pub fn gate(
             "rbpf: {sensor} rejected for {:.2} s: reset from it at t = {t}",
             t - since
         ));
-        return match pin {
+        return Ok(match pin {
             Some(p) => {
+                stages.edit_on_host(core)?;
                 reset_from(core, p);
                 Some(UpdateOutcome::Reset { sensor })
             }
             None => None,
-        };
+        });
     }
     core.stats.note(format!(
         "rbpf: {sensor} at t = {t} rejected: no particle explains it (least NIS {nis:.3e} > {threshold:.1})"
     ));
-    Some(UpdateOutcome::Rejected {
+    Ok(Some(UpdateOutcome::Rejected {
         sensor,
         nis,
         threshold,
-    })
+    }))
 }
 
 /// Reset the pinned sub-state (position or velocity) of every particle's
@@ -378,11 +394,17 @@ fn particle_kernel(core: &ParticleCore, h: f64) -> RbpfKernel {
     RbpfKernel::new(d, q, bg, &cov, h as f32)
 }
 
-/// Resample (particles and covariances) and, with a positive bandwidth, move
-/// the attitudes by the kernel built from the moments before resampling.
-fn resample_and_move(core: &mut ParticleCore, h: f64) -> Result<()> {
-    let kernel = (h > 0.0).then(|| particle_kernel(core, h));
-    core.resample_all()?;
+/// Resample (particles and covariances) on `stages` and, with a positive
+/// bandwidth, move the attitudes on the host by the kernel built from the
+/// moments before resampling.
+fn resample_and_move(core: &mut ParticleCore, h: f64, stages: &mut dyn RbpfStages) -> Result<()> {
+    let kernel = if h > 0.0 {
+        stages.state_to_host(core)?;
+        Some(particle_kernel(core, h))
+    } else {
+        None
+    };
+    stages.resample(core)?;
     if let Some(k) = kernel {
         let s = core.next_step();
         rbpf_kernel(&mut core.p, &k, &core.key, s);
@@ -394,14 +416,19 @@ fn resample_and_move(core: &mut ParticleCore, h: f64) -> Result<()> {
 /// log-likelihood added in stages; between stages the weights are
 /// normalised, the population resampled and the attitudes moved. A stage's
 /// resampling and move take the update's next two step-counter values.
-pub fn compass_update(core: &mut ParticleCore, inp: &WeightInput) {
+/// A failed resampling (or stage of the engine) is the update's error, as
+/// in [`after_weight`].
+pub fn compass_update(
+    core: &mut ParticleCore,
+    inp: &WeightInput,
+    stages: &mut dyn RbpfStages,
+) -> Result<()> {
     let r = core.pcfg.rbpf;
     let n = core.n();
     let target = (r.progressive_ess * n as f64) as f32;
     let mut left = 1.0f32;
     for stage in 0..r.progressive_stages.max(1) {
-        let mut ll = vec![0.0f32; n];
-        weight(&core.p, &mut ll, inp);
+        let ll = stages.loglik(core, inp)?;
         let last = stage + 1 >= r.progressive_stages || target <= 0.0;
         let lambda = if last {
             left
@@ -413,22 +440,26 @@ pub fn compass_update(core: &mut ParticleCore, inp: &WeightInput) {
         }
         left -= lambda;
         if last || left <= 0.0 {
-            return;
+            return Ok(());
         }
         let _ = normalize(&mut core.logw, &mut core.w);
         core.pstats.progressive += 1;
-        if resample_and_move(core, r.progressive_bandwidth).is_err() {
-            return;
-        }
+        resample_and_move(core, r.progressive_bandwidth, stages)?;
     }
+    Ok(())
 }
 
 /// The step after weighting: resample (particles and covariances) when the
 /// policy asks or the weights collapsed, with the attitude kernel when
 /// `kernel_bandwidth > 0`.
-pub fn after_weight(core: &mut ParticleCore, ess: f32, degenerate: bool) -> Result<()> {
+pub fn after_weight(
+    core: &mut ParticleCore,
+    ess: f32,
+    degenerate: bool,
+    stages: &mut dyn RbpfStages,
+) -> Result<()> {
     if degenerate || core.wants_resample(ess) {
-        resample_and_move(core, core.pcfg.rbpf.kernel_bandwidth)?;
+        resample_and_move(core, core.pcfg.rbpf.kernel_bandwidth, stages)?;
     }
     Ok(())
 }

@@ -21,6 +21,7 @@
 
 use super::core::ParticleCore;
 use super::plan::{Stage, UpdatePlan};
+use super::rbpf_stages::HostStages;
 use super::{bootstrap, mapr, mcl, rbpf};
 use crate::backend::cpu::inject::Pinned;
 use crate::backend::cpu::jitter::Kernel;
@@ -39,7 +40,7 @@ pub fn after_weight(
     pin: Option<&Pinned>,
 ) -> Result<()> {
     if plan.kind == super::config::ParticleKind::Rbpf {
-        return rbpf::after_weight(core, ess, degenerate);
+        return rbpf::after_weight(core, ess, degenerate, &mut HostStages);
     }
     let n = core.n();
     let (decided, _) = plan.decide(ess, all_zero, n);

@@ -11,6 +11,7 @@ pub mod gate;
 pub mod inject;
 pub mod mapr;
 pub mod rbpf;
+pub mod rbpf_stages;
 pub mod readback;
 pub mod regularize;
 pub mod snapshot;

@@ -1,38 +1,40 @@
 //! [`GpuRbpfFilter`]: the Rao-Blackwellised particle filter
-//! ([`crate::filter::particle::rbpf`]) with its prediction on the GPU.
+//! ([`crate::filter::particle::rbpf`]) with its population resident on the
+//! GPU.
 //!
 //! The prediction is the filter's cost: every IMU step moves each
 //! particle's attitude and Kalman mean and its 45-element covariance
 //! (`shaders/rbpf_propagate.wgsl`, about 600 flops per particle and step at
-//! 100 Hz). Here it runs on the device, batched: the IMU steps between two
+//! 100 Hz). It runs on the device, batched: the IMU steps between two
 //! measurements (or estimates) are queued on the host
 //! ([`ParticleCore::deferred`]) and propagated in one submission per
-//! [`IMU_CAPACITY`] steps. The measurement-rate stages (the gate, the
-//! Kalman updates, the compass's progressive correction, the resampling of
-//! particles and covariances, the Liu-West kernel, the estimate) run on the
-//! host by the CPU filter's own code ([`ParticleFilter`]) on the population
-//! read back after the propagation: one upload (the population as the
-//! host left it) and one read-back per measurement, of `61 N` words each.
+//! [`super::batch::IMU_CAPACITY`] steps. The measurement-rate stages are
+//! the CPU filter's own update logic ([`ParticleFilter::update_with`])
+//! over the device's per-particle stages ([`DeviceStages`]: the gate's dry
+//! run and the Kalman updates by `rbpf_update.wgsl`, the compass
+//! likelihood by `weight.wgsl`, the covariances' gather by the host's
+//! ancestors), so the covariances stay on the device and the host sees
+//! N-word vectors (log-weights, NIS, likelihoods, ancestors) and, for the
+//! Liu-West kernel after a resampling and for the estimates, the 16-word
+//! particle state ([`DeviceStages`]'s module docs say what moves when).
 //!
 //! Same Philox streams and step counters as the CPU filter (the host's
-//! [`ParticleCore`] numbers the IMU steps, the kernel draws them), and the
-//! kernel does the CPU's f32 operations in its order, so the two filters
+//! [`ParticleCore`] numbers the IMU steps, the kernels draw them), and the
+//! kernels do the CPU's f32 operations in its order, so the two filters
 //! agree to the bit on a driver that fuses no multiply-add (lavapipe;
 //! `tests/gpu_rbpf_kernels.rs`, `tests/gpu_rbpf_mission.rs`).
 //!
-//! Not yet on the device: the Kalman updates (`shaders/rbpf_update.wgsl`
-//! exists and is the CPU's twin, but the gate and the compass's tempering
-//! read the population on the host, so they run there), the compass
-//! stages, the resampling and the kernel move; B > 1 batches.
+//! Not yet on the device: the Liu-West kernel's moments and move, the
+//! resampling's ancestors and the particle store's gather (on the host
+//! over the read-back 16-word state), the pseudo-range update (on the
+//! host), the estimate's reductions (the host reads the population back
+//! at the output rate); B > 1 batches.
 
 use std::sync::Mutex;
 
-use crate::backend::cpu::kf::NSYM;
-use crate::backend::cpu::propagate::ImuStep;
-use crate::backend::gpu::context::{GpuBuffer, GpuContext};
+use super::rbpf_stages::{DeviceStages, Traffic};
 use crate::backend::gpu::kernels::Kernels;
 use crate::backend::gpu::layout::SegmentKeys;
-use crate::backend::gpu::rbpf::{RbpfPropagate, RBPF_COMPONENTS};
 use crate::filter::api::ParticleStats;
 use crate::filter::api::{Estimate, Filter, FilterStats, Measurement, Snapshot, UpdateOutcome};
 use crate::filter::config::FilterConfig;
@@ -43,28 +45,16 @@ use crate::filter::particle::filter::ParticleFilter;
 use crate::log::{ImuRow, MissionMeta};
 use crate::{Error, Result};
 
-use super::batch::IMU_CAPACITY;
-
 /// The snapshot kind of [`GpuRbpfFilter`].
 const SNAPSHOT_KIND: &str = "rbpf@gpu";
-
-/// The device half: the population's buffers and the planned propagation.
-#[derive(Debug)]
-struct Device {
-    ctx: &'static GpuContext,
-    k: &'static Kernels,
-    state: GpuBuffer,
-    cov: GpuBuffer,
-    prop: RbpfPropagate,
-}
 
 #[derive(Debug)]
 struct Inner {
     cpu: ParticleFilter,
-    dev: Device,
+    dev: DeviceStages,
 }
 
-/// The Rao-Blackwellised filter with its prediction on the GPU (see the
+/// The Rao-Blackwellised filter with its population on the GPU (see the
 /// module docs).
 #[derive(Debug)]
 pub struct GpuRbpfFilter {
@@ -79,47 +69,43 @@ impl Inner {
         self.cpu.core_mut()
     }
 
-    /// Propagates the queued IMU steps on the device: uploads the host's
-    /// population and covariances, runs the batches, reads them back into
-    /// the host's stores. Nothing to do without queued steps.
+    /// Propagates the queued IMU steps on the device (nothing to do
+    /// without queued steps).
     fn flush(&mut self) -> Result<()> {
-        let steps: Vec<ImuStep> = match self.core().deferred.as_mut() {
+        let steps = match self.core().deferred.as_mut() {
             Some(q) if !q.is_empty() => std::mem::take(q),
             _ => return Ok(()),
         };
-        let g = self.core().setup.g as f32;
-        let (ctx, k) = (self.dev.ctx, self.dev.k);
-        let core = self.cpu.core();
-        let n = core.n();
-        let state: Vec<f32> = (0..RBPF_COMPONENTS as usize)
-            .flat_map(|c| core.p.comp(c).iter().copied())
-            .collect();
-        let kf = &core
-            .kf
-            .as_ref()
-            .ok_or_else(|| Error::Other("rbpf: no Kalman covariances".into()))?
-            .0;
-        let cov: Vec<f32> = (0..NSYM).flat_map(|e| kf.elem(e).iter().copied()).collect();
-        ctx.write(&self.dev.state, 0, &state)?;
-        ctx.write(&self.dev.cov, 0, &cov)?;
-        for batch in steps.chunks(IMU_CAPACITY) {
-            self.dev.prop.set_batch(ctx, batch, false, g)?;
-            let mut rec = ctx.recorder();
-            self.dev.prop.record(ctx, k, &mut rec)?;
-            ctx.submit(rec)?;
-        }
-        let state: Vec<f32> = ctx.read(&self.dev.state, 0, state.len() as u64)?;
-        let cov: Vec<f32> = ctx.read(&self.dev.cov, 0, cov.len() as u64)?;
-        let core = self.core();
-        for (c, row) in state.chunks_exact(n).enumerate() {
-            core.p.comp_mut(c).copy_from_slice(row);
-        }
-        if let Some((kf, _)) = core.kf.as_mut() {
-            for (dst, row) in kf.elements_mut().into_iter().zip(cov.chunks_exact(n)) {
-                dst.copy_from_slice(row);
-            }
-        }
-        Ok(())
+        let g = self.cpu.core().setup.g as f32;
+        self.dev.propagate(self.cpu.core(), &steps, g)
+    }
+
+    /// Before a call that applies the reference moves an estimate decided
+    /// to the host's particle store: the same moves on the device's.
+    fn before_settle(&mut self) -> Result<()> {
+        let moves = self.cpu.pending_shifts();
+        self.dev.shift_reference(&moves)
+    }
+
+    /// The estimate: the population's moments from the host's store (read
+    /// back when the device's is newer), the mean Kalman covariance reduced
+    /// on the device.
+    fn estimate(&mut self) -> Result<Estimate> {
+        self.flush()?;
+        let Inner { cpu, dev } = self;
+        crate::filter::particle::rbpf_stages::RbpfStages::state_to_host(dev, cpu.core_mut())?;
+        let mean_p = dev.kalman_mean(cpu.core())?;
+        Ok(cpu.estimate_with(&mean_p))
+    }
+
+    /// The population and covariances current on the host (the snapshot's
+    /// reads).
+    fn to_host(&mut self) -> Result<()> {
+        self.flush()?;
+        let Inner { cpu, dev } = self;
+        let core = cpu.core_mut();
+        crate::filter::particle::rbpf_stages::RbpfStages::state_to_host(dev, core)?;
+        dev.pull_covariances(core)
     }
 }
 
@@ -137,26 +123,16 @@ impl GpuRbpfFilter {
     ) -> Result<GpuRbpfFilter> {
         let mut cpu = ParticleFilter::new(ParticleKind::Rbpf, pcfg, fcfg, init, meta, seed)?;
         cpu.core_mut().deferred = Some(Vec::new());
+        cpu.core_mut().kf_on_device = true;
         let (ctx, k) = Kernels::shared()?;
         let n = u32::try_from(pcfg.particles)
             .map_err(|_| Error::param("particles", "more than 2^32 - 1 particles"))?;
-        let state = ctx.storage("rbpf state", u64::from(n) * u64::from(RBPF_COMPONENTS))?;
-        let cov = ctx.storage("rbpf covariances", u64::from(n) * NSYM as u64)?;
         let keys = SegmentKeys::filters(seed, pcfg.filter_index);
-        let prop = RbpfPropagate::new(ctx, k, &state, &cov, n, 1, keys, IMU_CAPACITY as u32)?;
+        let dev = DeviceStages::new(ctx, k, n, keys)?;
         let stats = cpu.stats().clone();
         let t = cpu.time();
         Ok(GpuRbpfFilter {
-            inner: Mutex::new(Inner {
-                cpu,
-                dev: Device {
-                    ctx,
-                    k,
-                    state,
-                    cov,
-                    prop,
-                },
-            }),
+            inner: Mutex::new(Inner { cpu, dev }),
             stats,
             t,
         })
@@ -179,6 +155,12 @@ impl GpuRbpfFilter {
     fn locked(&self) -> std::sync::MutexGuard<'_, Inner> {
         self.inner.lock().unwrap_or_else(|p| p.into_inner())
     }
+
+    /// The words moved between host and device and the round trips so far
+    /// ([`Traffic`]).
+    pub fn traffic(&self) -> Traffic {
+        self.locked().dev.traffic()
+    }
 }
 
 impl Filter for GpuRbpfFilter {
@@ -195,32 +177,44 @@ impl Filter for GpuRbpfFilter {
     }
 
     fn predict_batch(&mut self, imu: &[(ImuRow, f64)]) -> Result<()> {
-        self.with_cpu(|i| i.cpu.predict_batch(imu))
+        self.with_cpu(|i| {
+            i.before_settle()?;
+            i.cpu.predict_batch(imu)
+        })
     }
 
     fn predict_across(&mut self, imu: &[(ImuRow, f64)], from: f64, to: f64) -> Result<()> {
-        self.with_cpu(|i| i.cpu.predict_across(imu, from, to))
+        self.with_cpu(|i| {
+            i.before_settle()?;
+            i.cpu.predict_across(imu, from, to)
+        })
     }
 
     fn update(&mut self, m: &Measurement<'_>) -> Result<UpdateOutcome> {
         self.with_cpu(|i| {
             i.flush()?;
-            i.cpu.update(m)
+            i.before_settle()?;
+            let Inner { cpu, dev } = i;
+            cpu.update_with(m, dev)
         })
     }
 
-    /// The estimate after propagating the queued steps; a failed device
-    /// round trip is noted in the counters and the estimate is the one of
-    /// the population as last read back.
+    /// The estimate after propagating the queued steps: the particle
+    /// state read back, the mean Kalman covariance reduced on the device;
+    /// a failed device round trip is noted in the counters and the estimate
+    /// is the one of the population as last read back.
     fn estimate(&self) -> Estimate {
         let mut inner = self.locked();
-        if let Err(e) = inner.flush() {
-            inner
-                .core()
-                .stats
-                .note(format!("rbpf@gpu: propagation read-back failed: {e}"));
+        match inner.estimate() {
+            Ok(e) => e,
+            Err(e) => {
+                inner
+                    .core()
+                    .stats
+                    .note(format!("rbpf@gpu: estimate read-back failed: {e}"));
+                inner.cpu.estimate()
+            }
         }
-        inner.cpu.estimate()
     }
 
     fn stats(&self) -> &FilterStats {
@@ -237,7 +231,7 @@ impl Filter for GpuRbpfFilter {
     /// populations are the same bits on lavapipe).
     fn snapshot(&self) -> Result<Snapshot> {
         let mut inner = self.locked();
-        inner.flush()?;
+        inner.to_host()?;
         let s = inner.cpu.snapshot()?;
         Ok(Snapshot {
             kind: SNAPSHOT_KIND.to_string(),
@@ -263,6 +257,7 @@ impl Filter for GpuRbpfFilter {
             i.flush()?;
             i.cpu.restore(&cpu_kind)?;
             i.core().deferred = Some(Vec::new());
+            i.dev.host_replaced();
             Ok(())
         })
     }

@@ -1,0 +1,427 @@
+//! [`DeviceStages`]: the Rao-Blackwellised filter's per-particle stages
+//! ([`RbpfStages`]) on the GPU, with the population resident on the device.
+//!
+//! What lives where:
+//! - the Kalman covariances (45 words a particle) stay on the device: the
+//!   propagation (`rbpf_propagate.wgsl`), the gate's dry run and the Kalman
+//!   updates (`rbpf_update.wgsl`) and the resampling's gather
+//!   (`resample.wgsl`'s `gather`, by the host's ancestors) change them
+//!   there; the host reads them only for an estimate or a snapshot;
+//! - the particle state (16 words: attitude, gyro bias, Kalman means) is
+//!   on the device for those stages and the compass likelihood
+//!   (`weight.wgsl`), and comes to the host (16 words a particle) when the
+//!   host's stages need it: the Liu-West kernel's moments and move, the
+//!   resampling's gather of the particle store, the estimate, the GPS
+//!   glitch test; the host's changes go back before the next device stage;
+//! - the log-weights, weights and ancestors (N words each) are the host's:
+//!   the gate reads back the N NIS values, an update uploads and reads back
+//!   the N log-weights, the compass reads back the N log-likelihoods, a
+//!   resampling uploads the N ancestors.
+//!
+//! So the update logic (gate decision, tempering exponents, normalisation,
+//! resampling decision and ancestors, Liu-West kernel) is the CPU filter's
+//! own code on N-word vectors, and the device's kernels are the CPU
+//! twins' operations in their order: on a driver that fuses no
+//! multiply-add (lavapipe) the GPU filter gives the CPU filter's bits.
+//! Before this engine every measurement moved the whole population both
+//! ways (61 N words each way); [`Traffic`] counts what moves now.
+//!
+//! Pseudo-range epochs (linearised per particle at its Kalman mean, not a
+//! kernel yet) run on the host: the population comes back, the host's
+//! stages update it, and it goes back before the next device stage.
+
+use crate::backend::cpu::estimate::tree_reduce;
+use crate::backend::cpu::kf::NSYM;
+use crate::backend::cpu::kf_store::weighted_mean_from;
+use crate::backend::cpu::propagate::ImuStep;
+use crate::backend::cpu::rbpf_update::RbpfObs;
+use crate::backend::cpu::weight::WeightInput;
+use crate::backend::gpu::context::{GpuBuffer, GpuContext};
+use crate::backend::gpu::kernels::{KernelId, Kernels, Step};
+use crate::backend::gpu::layout::{Dims, KernelParams, SegmentKeys};
+use crate::backend::gpu::rbpf::{RbpfPropagate, RbpfRows, RbpfUpdate, RBPF_COMPONENTS};
+use crate::backend::gpu::reduce::{ReduceOp, Reduction, WeightedMeans};
+use crate::backend::gpu::resample::Gather;
+use crate::backend::gpu::weight::Weight;
+use crate::filter::particle::core::ParticleCore;
+use crate::filter::particle::rbpf_stages::{no_covariances, HostStages, RbpfStages};
+use crate::{Error, Result};
+
+use super::batch::IMU_CAPACITY;
+
+/// Words (f32 or u32) moved between host and device by a [`DeviceStages`],
+/// and the round trips it waited for.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Traffic {
+    /// Words uploaded (host to device).
+    pub words_up: u64,
+    /// Words read back (device to host).
+    pub words_down: u64,
+    /// Read-backs (each one submission and one wait).
+    pub round_trips: u64,
+}
+
+impl Traffic {
+    /// Uploads `data` into `buf` from word 0 (no wait), counted.
+    fn write<T: bytemuck::Pod>(
+        &mut self,
+        ctx: &GpuContext,
+        buf: &GpuBuffer,
+        data: &[T],
+    ) -> Result<()> {
+        self.words_up += (std::mem::size_of_val(data) / 4) as u64;
+        ctx.write(buf, 0, data)
+    }
+
+    /// Submits `rec` and reads `words` words of `buf` back (one round
+    /// trip), counted.
+    fn read<T: bytemuck::Pod>(
+        &mut self,
+        ctx: &GpuContext,
+        rec: crate::backend::gpu::context::Recorder,
+        buf: &GpuBuffer,
+        words: usize,
+    ) -> Result<Vec<T>> {
+        self.words_down += words as u64;
+        self.round_trips += 1;
+        ctx.submit_and_read(rec, buf, 0, words as u64)
+    }
+}
+
+/// Where the freshest copy of one store is (see the module docs).
+#[derive(Debug, Clone, Copy)]
+struct Mirror {
+    /// The host's copy equals the device's or is newer.
+    host_current: bool,
+    /// The host's copy is newer than the device's.
+    host_newer: bool,
+}
+
+impl Mirror {
+    /// The host's copy is the filter's (at construction and after a
+    /// restore): the device gets it before its first stage.
+    const HOST: Mirror = Mirror {
+        host_current: true,
+        host_newer: true,
+    };
+
+    /// A device stage changed the store.
+    fn device_wrote(&mut self) {
+        self.host_current = false;
+        self.host_newer = false;
+    }
+}
+
+/// The Rao-Blackwellised filter's stages on the device (see the module
+/// docs), for one filter of `n` particles.
+#[derive(Debug)]
+pub struct DeviceStages {
+    ctx: &'static GpuContext,
+    k: &'static Kernels,
+    n: u32,
+    state: GpuBuffer,
+    cov: GpuBuffer,
+    cov_spare: GpuBuffer,
+    logw: GpuBuffer,
+    loglik: GpuBuffer,
+    ancestors: GpuBuffer,
+    weights: GpuBuffer,
+    wsum: Reduction,
+    kf_means: WeightedMeans,
+    kf_out: GpuBuffer,
+    prop: RbpfPropagate,
+    update: RbpfUpdate,
+    weight: Weight,
+    gather: Gather,
+    shift: Step,
+    shifts: GpuBuffer,
+    state_at: Mirror,
+    cov_at: Mirror,
+    traffic: Traffic,
+}
+
+impl DeviceStages {
+    /// The device's buffers and planned stages for `n` particles keyed
+    /// `keys` (the CPU filter's seed and index); the population comes from
+    /// the host before the first stage.
+    pub fn new(
+        ctx: &'static GpuContext,
+        k: &'static Kernels,
+        n: u32,
+        keys: SegmentKeys,
+    ) -> Result<DeviceStages> {
+        let words = u64::from(n);
+        let state = ctx.storage("rbpf state", words * u64::from(RBPF_COMPONENTS))?;
+        let cov = ctx.storage("rbpf covariances", words * NSYM as u64)?;
+        let cov_spare = ctx.storage("rbpf covariances (gathered)", words * NSYM as u64)?;
+        let logw = ctx.storage("rbpf log-weights", words)?;
+        let loglik = ctx.storage("rbpf log-likelihoods", words)?;
+        let ancestors = ctx.storage("rbpf ancestors", words)?;
+        let weights = ctx.storage("rbpf weights", words)?;
+        let wsum = Reduction::new(ctx, k, ReduceOp::Sum, &weights, n, 1)?;
+        let kf_means = WeightedMeans::new(
+            ctx,
+            k,
+            &weights,
+            wsum.result_or(&weights),
+            &cov,
+            n,
+            1,
+            NSYM as u32,
+        )?;
+        let kf_out = ctx.storage("rbpf mean covariance", NSYM as u64 + 1)?;
+        let shifts = ctx.storage("rbpf reference shift", 3)?;
+        let shift = Step::new(
+            ctx,
+            k,
+            KernelId::ShiftPositions,
+            KernelParams::particle_move(Dims::elementwise(n, 1)?, keys, 0, RBPF_COMPONENTS),
+            &[&state, &shifts],
+        )?;
+        let prop = RbpfPropagate::new(ctx, k, &state, &cov, n, 1, keys, IMU_CAPACITY as u32)?;
+        let update = RbpfUpdate::new(ctx, k, &state, &cov, &logw, n, 1)?;
+        let weight = Weight::new(ctx, k, &state, &loglik, n, 1)?;
+        let gather = Gather::new(ctx, k, &ancestors, &cov, &cov_spare, n, 1, NSYM as u32)?;
+        Ok(DeviceStages {
+            ctx,
+            k,
+            n,
+            state,
+            cov,
+            cov_spare,
+            logw,
+            loglik,
+            ancestors,
+            weights,
+            wsum,
+            kf_means,
+            kf_out,
+            prop,
+            update,
+            weight,
+            gather,
+            shift,
+            shifts,
+            state_at: Mirror::HOST,
+            cov_at: Mirror::HOST,
+            traffic: Traffic::default(),
+        })
+    }
+
+    /// The words moved and round trips waited for so far.
+    pub fn traffic(&self) -> Traffic {
+        self.traffic
+    }
+
+    /// The host's population and covariances are the filter's (after a
+    /// restore): the device gets them before its next stage.
+    pub fn host_replaced(&mut self) {
+        self.state_at = Mirror::HOST;
+        self.cov_at = Mirror::HOST;
+    }
+
+    /// The reference moves `moves` (m, NED, in order) that the host is
+    /// about to apply to its particle store (`position += -d`, f32): the
+    /// device's positions move by the same operations
+    /// (`jitter.wgsl::shift_positions`, twin `Particles::shift_positions`),
+    /// 3 words up a move, unless the host's store is the newer one (then
+    /// it goes up shifted). A stale host copy may be shifted too: a
+    /// read-back replaces it whole.
+    pub fn shift_reference(&mut self, moves: &[[f32; 3]]) -> Result<()> {
+        if self.state_at.host_newer {
+            return Ok(());
+        }
+        for d in moves {
+            self.traffic
+                .write(self.ctx, &self.shifts, &[-d[0], -d[1], -d[2]])?;
+            let mut rec = self.ctx.recorder();
+            self.shift.record(self.ctx, self.k, &mut rec)?;
+            self.ctx.submit(rec)?;
+        }
+        Ok(())
+    }
+
+    fn len(&self) -> usize {
+        self.n as usize
+    }
+
+    /// Uploads what the host changed since the device last had it.
+    fn push(&mut self, core: &ParticleCore) -> Result<()> {
+        if self.state_at.host_newer {
+            let rows: Vec<f32> = (0..RBPF_COMPONENTS as usize)
+                .flat_map(|c| core.p.comp(c).iter().copied())
+                .collect();
+            self.traffic.write(self.ctx, &self.state, &rows)?;
+            self.state_at.host_newer = false;
+        }
+        if self.cov_at.host_newer {
+            let (kf, _) = core.kf.as_ref().ok_or_else(|| no_covariances("upload"))?;
+            let rows: Vec<f32> = (0..NSYM).flat_map(|e| kf.elem(e).iter().copied()).collect();
+            self.traffic.write(self.ctx, &self.cov, &rows)?;
+            self.cov_at.host_newer = false;
+        }
+        Ok(())
+    }
+
+    /// Reads the particle store back when the device's is newer.
+    fn pull_state(&mut self, core: &mut ParticleCore) -> Result<()> {
+        if self.state_at.host_current {
+            return Ok(());
+        }
+        let n = self.len();
+        let rec = self.ctx.recorder();
+        let rows: Vec<f32> =
+            self.traffic
+                .read(self.ctx, rec, &self.state, n * RBPF_COMPONENTS as usize)?;
+        for (c, row) in rows.chunks_exact(n).enumerate() {
+            core.p.comp_mut(c).copy_from_slice(row);
+        }
+        self.state_at.host_current = true;
+        Ok(())
+    }
+
+    /// Reads the covariances back when the device's are newer (an
+    /// estimate, a snapshot, an edit on the host).
+    pub fn pull_covariances(&mut self, core: &mut ParticleCore) -> Result<()> {
+        if self.cov_at.host_current {
+            return Ok(());
+        }
+        let n = self.len();
+        let rec = self.ctx.recorder();
+        let rows: Vec<f32> = self.traffic.read(self.ctx, rec, &self.cov, n * NSYM)?;
+        let (kf, _) = core
+            .kf
+            .as_mut()
+            .ok_or_else(|| no_covariances("read-back"))?;
+        for (dst, row) in kf.elements_mut().into_iter().zip(rows.chunks_exact(n)) {
+            dst.copy_from_slice(row);
+        }
+        self.cov_at.host_current = true;
+        Ok(())
+    }
+
+    /// The weighted mean of the Kalman covariances under `core.w` (packed),
+    /// reduced on the device (`gpu::reduce::WeightedMeans`, twin of
+    /// [`crate::backend::cpu::kf_store::KfStore::weighted_mean`]): the N
+    /// weights up, the 45 means and the weight sum down.
+    pub fn kalman_mean(&mut self, core: &ParticleCore) -> Result<[f32; NSYM]> {
+        self.push(core)?;
+        self.traffic.write(self.ctx, &self.weights, &core.w)?;
+        let mut rec = self.ctx.recorder();
+        self.wsum.record(self.ctx, self.k, &mut rec)?;
+        self.kf_means.record(self.ctx, self.k, &mut rec)?;
+        let bytes = 4 * NSYM as u64;
+        self.ctx
+            .copy(&mut rec, self.kf_means.means(), 0, &self.kf_out, 0, bytes)?;
+        let wsum = self.wsum.result_or(&self.weights);
+        self.ctx.copy(&mut rec, wsum, 0, &self.kf_out, bytes, 4)?;
+        let out: Vec<f32> = self.traffic.read(self.ctx, rec, &self.kf_out, NSYM + 1)?;
+        Ok(weighted_mean_from(&out[NSYM..], || out[..NSYM].to_vec()))
+    }
+
+    /// Propagates `steps` (sigmas already scaled) on the device, in
+    /// dispatches of [`IMU_CAPACITY`] steps, gravity `g` (m/s^2).
+    pub fn propagate(&mut self, core: &ParticleCore, steps: &[ImuStep], g: f32) -> Result<()> {
+        if steps.is_empty() {
+            return Ok(());
+        }
+        self.push(core)?;
+        for batch in steps.chunks(IMU_CAPACITY) {
+            self.prop.set_batch(self.ctx, batch, false, g)?;
+            let mut rec = self.ctx.recorder();
+            self.prop.record(self.ctx, self.k, &mut rec)?;
+            self.ctx.submit(rec)?;
+        }
+        self.state_at.device_wrote();
+        self.cov_at.device_wrote();
+        Ok(())
+    }
+
+    /// The device's rows of `obs`, or `None` for pseudo-ranges (on the
+    /// host: see the module docs).
+    fn rows(obs: &RbpfObs) -> Result<Option<RbpfRows>> {
+        match obs {
+            RbpfObs::Pseudoranges(_) => Ok(None),
+            RbpfObs::Rows(_) => RbpfRows::from_obs(obs).map(Some),
+        }
+    }
+}
+
+impl RbpfStages for DeviceStages {
+    fn min_nis(&mut self, core: &mut ParticleCore, obs: &RbpfObs) -> Result<f32> {
+        let Some(rows) = Self::rows(obs)? else {
+            self.edit_on_host(core)?;
+            return HostStages.min_nis(core, obs);
+        };
+        self.push(core)?;
+        self.update.set(self.ctx, &[rows])?;
+        let mut rec = self.ctx.recorder();
+        self.update.record_dry(self.ctx, self.k, &mut rec)?;
+        let n = self.len();
+        let nis: Vec<f32> = self.traffic.read(self.ctx, rec, self.update.nis(), n)?;
+        // the host's reduction of rbpf_min_nis over the device's values
+        Ok(tree_reduce(n, f32::INFINITY, f32::min, |i| nis[i]))
+    }
+
+    fn kalman_update(&mut self, core: &mut ParticleCore, obs: &RbpfObs) -> Result<()> {
+        let Some(rows) = Self::rows(obs)? else {
+            self.edit_on_host(core)?;
+            return HostStages.kalman_update(core, obs);
+        };
+        self.push(core)?;
+        self.update.set(self.ctx, &[rows])?;
+        self.traffic.write(self.ctx, &self.logw, &core.logw)?;
+        let mut rec = self.ctx.recorder();
+        self.update.record(self.ctx, self.k, &mut rec)?;
+        let logw: Vec<f32> = self.traffic.read(self.ctx, rec, &self.logw, self.len())?;
+        core.logw.copy_from_slice(&logw);
+        self.state_at.device_wrote();
+        self.cov_at.device_wrote();
+        Ok(())
+    }
+
+    fn loglik(&mut self, core: &mut ParticleCore, inp: &WeightInput) -> Result<Vec<f32>> {
+        self.push(core)?;
+        self.weight.set(self.ctx, std::slice::from_ref(inp))?;
+        let n = self.len();
+        let mut rec = self.ctx.recorder();
+        self.ctx.clear(&mut rec, &self.loglik);
+        self.weight.record(self.ctx, self.k, &mut rec)?;
+        self.traffic.read(self.ctx, rec, &self.loglik, n)
+    }
+
+    fn state_to_host(&mut self, core: &mut ParticleCore) -> Result<()> {
+        self.pull_state(core)
+    }
+
+    fn edit_on_host(&mut self, core: &mut ParticleCore) -> Result<()> {
+        self.pull_state(core)?;
+        self.pull_covariances(core)?;
+        self.state_at.host_newer = true;
+        self.cov_at.host_newer = true;
+        Ok(())
+    }
+
+    fn resample(&mut self, core: &mut ParticleCore) -> Result<()> {
+        if !core.kf_on_device {
+            return Err(Error::Other(
+                "rbpf@gpu: the covariances are not marked as the device's".into(),
+            ));
+        }
+        // the covariances must be on the device before they are gathered
+        self.push(core)?;
+        self.pull_state(core)?;
+        core.resample_all()?;
+        self.state_at.host_newer = true;
+        self.traffic
+            .write(self.ctx, &self.ancestors, &core.ancestors)?;
+        let mut rec = self.ctx.recorder();
+        self.gather.record(self.ctx, self.k, &mut rec, true)?;
+        let bytes = self.cov.bytes();
+        self.ctx
+            .copy(&mut rec, &self.cov_spare, 0, &self.cov, 0, bytes)?;
+        self.ctx.submit(rec)?;
+        self.cov_at.device_wrote();
+        Ok(())
+    }
+}
