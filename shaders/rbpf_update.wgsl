@@ -6,9 +6,9 @@
 // Twin: src/backend/cpu/rbpf_update.rs (rbpf_update_particle), operation
 // for operation: the Kalman mean read from the state's velocity, position
 // and accelerometer-bias slots, kf_update_batch over the rows, a NaN
-// log-likelihood taken as (-inf, inf), the mean written back. With
-// params.n_iter = 1 (the gate's dry run, rbpf_update::rbpf_min_nis) only
-// the summed NIS is written (to `nis`), the particle left unchanged.
+// log-likelihood taken as (-inf, inf), the mean written back. The summed
+// NIS is written to `nis` (the gate's, rbpf_update::rbpf_min_nis); with
+// params.n_iter = 1 (a dry run) only it, the particle left unchanged.
 //
 // Bindings: params (0), obs (1, one RbpfRows per filter), state (2),
 // cov (3, element e of particle g at e * stride + g), logw (4), nis (5).
@@ -80,8 +80,8 @@ fn rbpf_update(@builtin(workgroup_id) wid: vec3<u32>,
         ll = kf_neg_inf();
         nis = kf_pos_inf();
     }
+    nis_out[g] = nis;
     if params.n_iter == 1u {
-        nis_out[g] = nis;
         return;
     }
     for (var a = 0u; a < NL; a++) {

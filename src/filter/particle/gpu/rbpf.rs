@@ -93,14 +93,13 @@ impl Inner {
     fn estimate(&mut self) -> Result<Estimate> {
         self.flush()?;
         let Inner { cpu, dev } = self;
-        crate::filter::particle::rbpf_stages::RbpfStages::state_to_host(dev, cpu.core_mut())?;
-        let mean_p = dev.kalman_mean(cpu.core())?;
+        let mean_p = dev.estimate_reads(cpu.core_mut())?;
         Ok(cpu.estimate_with(&mean_p))
     }
 
     /// The population and covariances current on the host (the snapshot's
     /// reads).
-    fn to_host(&mut self) -> Result<()> {
+    fn read_back(&mut self) -> Result<()> {
         self.flush()?;
         let Inner { cpu, dev } = self;
         let core = cpu.core_mut();
@@ -231,7 +230,7 @@ impl Filter for GpuRbpfFilter {
     /// populations are the same bits on lavapipe).
     fn snapshot(&self) -> Result<Snapshot> {
         let mut inner = self.locked();
-        inner.to_host()?;
+        inner.read_back()?;
         let s = inner.cpu.snapshot()?;
         Ok(Snapshot {
             kind: SNAPSHOT_KIND.to_string(),

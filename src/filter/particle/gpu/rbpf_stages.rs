@@ -88,6 +88,16 @@ impl Traffic {
     }
 }
 
+/// A Kalman update the device applied with the gate's dry run, before the
+/// gate decided (see [`DeviceStages`]'s `min_nis`): the measurement's rows
+/// and each particle's log-likelihood; the population before it is in the
+/// spare buffers.
+#[derive(Debug)]
+struct Speculation {
+    rows: RbpfRows,
+    loglik: Vec<f32>,
+}
+
 /// Where the freshest copy of one store is (see the module docs).
 #[derive(Debug, Clone, Copy)]
 struct Mirror {
@@ -128,7 +138,12 @@ pub struct DeviceStages {
     weights: GpuBuffer,
     wsum: Reduction,
     kf_means: WeightedMeans,
-    kf_out: GpuBuffer,
+    /// Read-back staging on the device: the gate's NIS and likelihoods
+    /// (2 N), or the estimate's mean covariance, weight sum and state
+    /// (46 + 16 N).
+    out: GpuBuffer,
+    state_spare: GpuBuffer,
+    speculation: Option<Speculation>,
     prop: RbpfPropagate,
     update: RbpfUpdate,
     weight: Weight,
@@ -169,7 +184,11 @@ impl DeviceStages {
             1,
             NSYM as u32,
         )?;
-        let kf_out = ctx.storage("rbpf mean covariance", NSYM as u64 + 1)?;
+        let out = ctx.storage(
+            "rbpf read-back",
+            (NSYM as u64 + 1) + words * u64::from(RBPF_COMPONENTS),
+        )?;
+        let state_spare = ctx.storage("rbpf state (before the update)", words * u64::from(RBPF_COMPONENTS))?;
         let shifts = ctx.storage("rbpf reference shift", 3)?;
         let shift = Step::new(
             ctx,
@@ -195,7 +214,9 @@ impl DeviceStages {
             weights,
             wsum,
             kf_means,
-            kf_out,
+            out,
+            state_spare,
+            speculation: None,
             prop,
             update,
             weight,
@@ -228,6 +249,7 @@ impl DeviceStages {
     /// it goes up shifted). A stale host copy may be shifted too: a
     /// read-back replaces it whole.
     pub fn shift_reference(&mut self, moves: &[[f32; 3]]) -> Result<()> {
+        self.settle()?;
         if self.state_at.host_newer {
             return Ok(());
         }
@@ -247,6 +269,7 @@ impl DeviceStages {
 
     /// Uploads what the host changed since the device last had it.
     fn push(&mut self, core: &ParticleCore) -> Result<()> {
+        self.settle()?;
         if self.state_at.host_newer {
             let rows: Vec<f32> = (0..RBPF_COMPONENTS as usize)
                 .flat_map(|c| core.p.comp(c).iter().copied())
@@ -265,6 +288,7 @@ impl DeviceStages {
 
     /// Reads the particle store back when the device's is newer.
     fn pull_state(&mut self, core: &mut ParticleCore) -> Result<()> {
+        self.settle()?;
         if self.state_at.host_current {
             return Ok(());
         }
@@ -283,6 +307,7 @@ impl DeviceStages {
     /// Reads the covariances back when the device's are newer (an
     /// estimate, a snapshot, an edit on the host).
     pub fn pull_covariances(&mut self, core: &mut ParticleCore) -> Result<()> {
+        self.settle()?;
         if self.cov_at.host_current {
             return Ok(());
         }
@@ -300,23 +325,75 @@ impl DeviceStages {
         Ok(())
     }
 
-    /// The weighted mean of the Kalman covariances under `core.w` (packed),
+    /// What an estimate needs from the device, in one round trip: the
+    /// weighted mean of the Kalman covariances under `core.w` (packed),
     /// reduced on the device (`gpu::reduce::WeightedMeans`, twin of
-    /// [`crate::backend::cpu::kf_store::KfStore::weighted_mean`]): the N
-    /// weights up, the 45 means and the weight sum down.
-    pub fn kalman_mean(&mut self, core: &ParticleCore) -> Result<[f32; NSYM]> {
+    /// [`crate::backend::cpu::kf_store::KfStore::weighted_mean`]), and the
+    /// particle store into `core.p` when the device's is newer: the N
+    /// weights up, the 45 means, the weight sum (and the 16 N state words)
+    /// down.
+    pub fn estimate_reads(&mut self, core: &mut ParticleCore) -> Result<[f32; NSYM]> {
         self.push(core)?;
         self.traffic.write(self.ctx, &self.weights, &core.w)?;
         let mut rec = self.ctx.recorder();
         self.wsum.record(self.ctx, self.k, &mut rec)?;
         self.kf_means.record(self.ctx, self.k, &mut rec)?;
+        let head = NSYM + 1;
         let bytes = 4 * NSYM as u64;
         self.ctx
-            .copy(&mut rec, self.kf_means.means(), 0, &self.kf_out, 0, bytes)?;
+            .copy(&mut rec, self.kf_means.means(), 0, &self.out, 0, bytes)?;
         let wsum = self.wsum.result_or(&self.weights);
-        self.ctx.copy(&mut rec, wsum, 0, &self.kf_out, bytes, 4)?;
-        let out: Vec<f32> = self.traffic.read(self.ctx, rec, &self.kf_out, NSYM + 1)?;
-        Ok(weighted_mean_from(&out[NSYM..], || out[..NSYM].to_vec()))
+        self.ctx.copy(&mut rec, wsum, 0, &self.out, bytes, 4)?;
+        let pull = !self.state_at.host_current;
+        let mut words = head;
+        if pull {
+            let state_bytes = self.state.bytes();
+            self.ctx
+                .copy(&mut rec, &self.state, 0, &self.out, 4 * head as u64, state_bytes)?;
+            words += self.len() * RBPF_COMPONENTS as usize;
+        }
+        let out: Vec<f32> = self.traffic.read(self.ctx, rec, &self.out, words)?;
+        if pull {
+            let n = self.len();
+            for (c, row) in out[head..].chunks_exact(n).enumerate() {
+                core.p.comp_mut(c).copy_from_slice(row);
+            }
+            self.state_at.host_current = true;
+        }
+        Ok(weighted_mean_from(&out[NSYM..head], || out[..NSYM].to_vec()))
+    }
+
+    /// Undoes a Kalman update applied ahead of a gate that then did not
+    /// take it (the population back from the spare buffers, no wait).
+    fn settle(&mut self) -> Result<()> {
+        if self.speculation.take().is_none() {
+            return Ok(());
+        }
+        let mut rec = self.ctx.recorder();
+        let (sb, cb) = (self.state.bytes(), self.cov.bytes());
+        self.ctx.copy(&mut rec, &self.state_spare, 0, &self.state, 0, sb)?;
+        self.ctx.copy(&mut rec, &self.cov_spare, 0, &self.cov, 0, cb)?;
+        self.ctx.submit(rec)
+    }
+
+    /// Records the Kalman update of the rows last set, the log-weights
+    /// buffer cleared first (so it ends holding each particle's
+    /// log-likelihood, which the host adds as the CPU twin does), and the
+    /// copies of the NIS and likelihoods into the read-back buffer; with
+    /// `backup`, the population is first copied to the spare buffers.
+    fn record_update(&self, backup: bool) -> Result<crate::backend::gpu::context::Recorder> {
+        let mut rec = self.ctx.recorder();
+        if backup {
+            let (sb, cb) = (self.state.bytes(), self.cov.bytes());
+            self.ctx.copy(&mut rec, &self.state, 0, &self.state_spare, 0, sb)?;
+            self.ctx.copy(&mut rec, &self.cov, 0, &self.cov_spare, 0, cb)?;
+        }
+        self.ctx.clear(&mut rec, &self.logw);
+        self.update.record(self.ctx, self.k, &mut rec)?;
+        let nb = self.logw.bytes();
+        self.ctx.copy(&mut rec, self.update.nis(), 0, &self.out, 0, nb)?;
+        self.ctx.copy(&mut rec, &self.logw, 0, &self.out, nb, nb)?;
+        Ok(rec)
     }
 
     /// Propagates `steps` (sigmas already scaled) on the device, in
@@ -348,6 +425,12 @@ impl DeviceStages {
 }
 
 impl RbpfStages for DeviceStages {
+    /// The gate's dry run and the update in one pass and one round trip:
+    /// the device applies the Kalman update with the population copied to
+    /// the spare buffers first and returns the N NIS values and the N
+    /// likelihoods; [`RbpfStages::kalman_update`] of the same rows then
+    /// only adds the likelihoods, and any other stage first puts the
+    /// population back (the gate rejected it).
     fn min_nis(&mut self, core: &mut ParticleCore, obs: &RbpfObs) -> Result<f32> {
         let Some(rows) = Self::rows(obs)? else {
             self.edit_on_host(core)?;
@@ -355,12 +438,15 @@ impl RbpfStages for DeviceStages {
         };
         self.push(core)?;
         self.update.set(self.ctx, &[rows])?;
-        let mut rec = self.ctx.recorder();
-        self.update.record_dry(self.ctx, self.k, &mut rec)?;
+        let rec = self.record_update(true)?;
         let n = self.len();
-        let nis: Vec<f32> = self.traffic.read(self.ctx, rec, self.update.nis(), n)?;
+        let mut out: Vec<f32> = self.traffic.read(self.ctx, rec, &self.out, 2 * n)?;
+        self.state_at.device_wrote();
+        self.cov_at.device_wrote();
+        let loglik = out.split_off(n);
+        self.speculation = Some(Speculation { rows, loglik });
         // the host's reduction of rbpf_min_nis over the device's values
-        Ok(tree_reduce(n, f32::INFINITY, f32::min, |i| nis[i]))
+        Ok(tree_reduce(n, f32::INFINITY, f32::min, |i| out[i]))
     }
 
     fn kalman_update(&mut self, core: &mut ParticleCore, obs: &RbpfObs) -> Result<()> {
@@ -368,15 +454,24 @@ impl RbpfStages for DeviceStages {
             self.edit_on_host(core)?;
             return HostStages.kalman_update(core, obs);
         };
-        self.push(core)?;
-        self.update.set(self.ctx, &[rows])?;
-        self.traffic.write(self.ctx, &self.logw, &core.logw)?;
-        let mut rec = self.ctx.recorder();
-        self.update.record(self.ctx, self.k, &mut rec)?;
-        let logw: Vec<f32> = self.traffic.read(self.ctx, rec, &self.logw, self.len())?;
-        core.logw.copy_from_slice(&logw);
-        self.state_at.device_wrote();
-        self.cov_at.device_wrote();
+        let loglik = match self.speculation.take() {
+            Some(s) if s.rows == rows => s.loglik,
+            other => {
+                self.speculation = other;
+                self.push(core)?;
+                self.update.set(self.ctx, &[rows])?;
+                let rec = self.record_update(false)?;
+                let n = self.len();
+                let out: Vec<f32> = self.traffic.read(self.ctx, rec, &self.out, 2 * n)?;
+                self.state_at.device_wrote();
+                self.cov_at.device_wrote();
+                out[n..].to_vec()
+            }
+        };
+        // the CPU twin's `logw[j] += ll`
+        for (w, l) in core.logw.iter_mut().zip(&loglik) {
+            *w += l;
+        }
         Ok(())
     }
 
