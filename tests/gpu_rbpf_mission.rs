@@ -16,7 +16,7 @@ mod particle_util;
 
 use auvnav::attitude::{quat_conj, quat_mul, quat_to_rotvec};
 use auvnav::backend::gpu::gpu_or_skip;
-use auvnav::filter::api::{Estimate, Filter, SensorSample};
+use auvnav::filter::api::{Estimate, Filter, SensorKind, SensorSample};
 use auvnav::filter::navigator::{Navigator, NavigatorConfig};
 use auvnav::filter::particle::{GpuRbpfFilter, ParticleConfig, ParticleFilter, ParticleKind};
 use auvnav::filter::FilterConfig;
@@ -326,4 +326,130 @@ fn gpu_rbpf_keeps_its_covariances_on_the_device() {
         "{} words moved, not an eighth of {before}",
         tr.words_up + tr.words_down
     );
+}
+
+/// CPU and GPU RBPF (N = 128, seed 9) over `log` up to `t_end` through the
+/// Navigator, estimates at 10 Hz, samples from `feed`: the largest
+/// position difference, the count of identical estimates, and both
+/// filters' counters.
+fn compare_on(
+    log: &MissionLog,
+    fcfg: &FilterConfig,
+    feed: fn(&MissionLog, f64) -> Vec<SensorSample>,
+    t_end: f64,
+) -> (f64, usize, usize, [auvnav::filter::api::FilterStats; 2]) {
+    let init = init_from_truth(log, fcfg);
+    let pcfg = ParticleConfig {
+        particles: 128,
+        ..fcfg.particle
+    };
+    let run = |f: Box<dyn Filter>| {
+        let mut nav = Navigator::new(f, NavigatorConfig::default()).expect("navigator");
+        let mut out = Vec::new();
+        let mut imu = 0;
+        for s in feed(log, init.t).into_iter().take_while(|s| s.t() <= t_end) {
+            let is_imu = matches!(s, SensorSample::Imu(_));
+            nav.push(s).expect("push");
+            if is_imu {
+                imu += 1;
+                if imu % 10 == 0 {
+                    out.push(nav.estimate());
+                }
+            }
+        }
+        (out, nav.filter_stats().clone())
+    };
+    let cpu = ParticleFilter::new(ParticleKind::Rbpf, &pcfg, fcfg, &init, &log.meta, 9)
+        .expect("cpu rbpf");
+    let gpu = GpuRbpfFilter::new(&pcfg, fcfg, &init, &log.meta, 9).expect("gpu rbpf");
+    let (a, sa) = run(Box::new(cpu));
+    let (b, sb) = run(Box::new(gpu));
+    assert_eq!(a.len(), b.len(), "estimate counts");
+    let dp = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x.pos - y.pos).norm())
+        .fold(
+            0.0f64,
+            |m, d| if d.is_nan() { f64::INFINITY } else { m.max(d) },
+        );
+    let same = a.iter().zip(&b).filter(|(x, y)| x == y).count();
+    (dp, same, a.len(), [sa, sb])
+}
+
+/// The gate's undo and the host's edits on the device-resident population:
+/// the first 50 s of the quick mission with its GPS fixes in 5 .. 25 s
+/// moved 200 m north (the glitch of `tests/gpu_faults.rs`: rejections,
+/// then a reset onto the agreeing run of fixes) and every DVL sample in
+/// 35 .. 38 s with 3 m/s added to its beams (rejected: no particle
+/// explains it). The GPU filter applies each Kalman update ahead of the
+/// gate and puts the population back when the gate rejects it, and a reset
+/// edits the population on the host; it must take the CPU filter's
+/// decisions (the same outcome counts) and give its estimates (within
+/// 1e-3 m; the same bits on lavapipe).
+#[test]
+fn gpu_rbpf_rejections_and_resets_match_the_cpu() {
+    if gpu_or_skip().is_none() {
+        return;
+    }
+    let mut log = mission(false, 1);
+    for r in log.gps_fix.iter_mut().flatten() {
+        if r.t >= 5.0 && r.t < 25.0 {
+            r.pos[0] += 200.0;
+        }
+    }
+    for r in log.dvl.iter_mut().flatten() {
+        if r.t >= 35.0 && r.t < 38.0 {
+            for b in &mut r.beams {
+                *b += 3.0;
+            }
+        }
+    }
+    let fcfg = FilterConfig::default();
+    let (dp, same, total, [cs, gs]) = compare_on(&log, &fcfg, samples, 50.0);
+    eprintln!(
+        "rbpf faults, 50 s: max |dp| {dp:.2e} m, {same} of {total} estimates identical; \
+         CPU {:?}, resets {}",
+        cs.sensors, cs.resets
+    );
+    let (fix, dvl) = (cs.counts(SensorKind::GpsFix), cs.counts(SensorKind::Dvl));
+    assert!(
+        fix.rejected > 0 && dvl.rejected > 0 && cs.resets > 0,
+        "the faults were not all rejected and reset: {:?}",
+        cs.sensors
+    );
+    assert_eq!(
+        (&cs.sensors, cs.resets),
+        (&gs.sensors, gs.resets),
+        "the GPU filter decided otherwise"
+    );
+    assert!(dp <= 1e-3, "position differs by {dp:e} m");
+}
+
+/// Pseudo-range epochs (linearised per particle: on the host, the
+/// device's population brought back and sent again): the first 60 s of the
+/// quick mission with `gps_mode = pseudorange`, CPU against GPU, within
+/// 1e-3 m (the same bits on lavapipe) and the same outcome counts.
+#[test]
+fn gpu_rbpf_with_pseudoranges_matches_the_cpu() {
+    if gpu_or_skip().is_none() {
+        return;
+    }
+    let log = mission(false, 1);
+    let mut fcfg = FilterConfig::default();
+    fcfg.sensors.gps_mode = auvnav::filter::api::GpsMode::Pseudorange;
+    let (dp, same, total, [cs, gs]) =
+        compare_on(&log, &fcfg, particle_util::samples_with_pseudoranges, 60.0);
+    eprintln!(
+        "rbpf pseudo-ranges, 60 s: max |dp| {dp:.2e} m, {same} of {total} estimates identical; \
+         {:?}",
+        cs.sensors
+    );
+    assert!(
+        cs.counts(SensorKind::Pseudorange).accepted > 0,
+        "no epoch was used: {:?}",
+        cs.sensors
+    );
+    assert_eq!((&cs.sensors, cs.resets), (&gs.sensors, gs.resets));
+    assert!(dp <= 1e-3, "position differs by {dp:e} m");
 }

@@ -188,7 +188,10 @@ impl DeviceStages {
             "rbpf read-back",
             (NSYM as u64 + 1) + words * u64::from(RBPF_COMPONENTS),
         )?;
-        let state_spare = ctx.storage("rbpf state (before the update)", words * u64::from(RBPF_COMPONENTS))?;
+        let state_spare = ctx.storage(
+            "rbpf state (before the update)",
+            words * u64::from(RBPF_COMPONENTS),
+        )?;
         let shifts = ctx.storage("rbpf reference shift", 3)?;
         let shift = Step::new(
             ctx,
@@ -348,8 +351,14 @@ impl DeviceStages {
         let mut words = head;
         if pull {
             let state_bytes = self.state.bytes();
-            self.ctx
-                .copy(&mut rec, &self.state, 0, &self.out, 4 * head as u64, state_bytes)?;
+            self.ctx.copy(
+                &mut rec,
+                &self.state,
+                0,
+                &self.out,
+                4 * head as u64,
+                state_bytes,
+            )?;
             words += self.len() * RBPF_COMPONENTS as usize;
         }
         let out: Vec<f32> = self.traffic.read(self.ctx, rec, &self.out, words)?;
@@ -360,7 +369,9 @@ impl DeviceStages {
             }
             self.state_at.host_current = true;
         }
-        Ok(weighted_mean_from(&out[NSYM..head], || out[..NSYM].to_vec()))
+        Ok(weighted_mean_from(&out[NSYM..head], || {
+            out[..NSYM].to_vec()
+        }))
     }
 
     /// Undoes a Kalman update applied ahead of a gate that then did not
@@ -371,8 +382,10 @@ impl DeviceStages {
         }
         let mut rec = self.ctx.recorder();
         let (sb, cb) = (self.state.bytes(), self.cov.bytes());
-        self.ctx.copy(&mut rec, &self.state_spare, 0, &self.state, 0, sb)?;
-        self.ctx.copy(&mut rec, &self.cov_spare, 0, &self.cov, 0, cb)?;
+        self.ctx
+            .copy(&mut rec, &self.state_spare, 0, &self.state, 0, sb)?;
+        self.ctx
+            .copy(&mut rec, &self.cov_spare, 0, &self.cov, 0, cb)?;
         self.ctx.submit(rec)
     }
 
@@ -385,13 +398,16 @@ impl DeviceStages {
         let mut rec = self.ctx.recorder();
         if backup {
             let (sb, cb) = (self.state.bytes(), self.cov.bytes());
-            self.ctx.copy(&mut rec, &self.state, 0, &self.state_spare, 0, sb)?;
-            self.ctx.copy(&mut rec, &self.cov, 0, &self.cov_spare, 0, cb)?;
+            self.ctx
+                .copy(&mut rec, &self.state, 0, &self.state_spare, 0, sb)?;
+            self.ctx
+                .copy(&mut rec, &self.cov, 0, &self.cov_spare, 0, cb)?;
         }
         self.ctx.clear(&mut rec, &self.logw);
         self.update.record(self.ctx, self.k, &mut rec)?;
         let nb = self.logw.bytes();
-        self.ctx.copy(&mut rec, self.update.nis(), 0, &self.out, 0, nb)?;
+        self.ctx
+            .copy(&mut rec, self.update.nis(), 0, &self.out, 0, nb)?;
         self.ctx.copy(&mut rec, &self.logw, 0, &self.out, nb, nb)?;
         Ok(rec)
     }
