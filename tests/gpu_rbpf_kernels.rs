@@ -1,6 +1,8 @@
-//! `shaders/rbpf_propagate.wgsl` and `shaders/rbpf_update.wgsl` against
-//! their CPU twins `backend::cpu::rbpf_propagate::rbpf_propagate` and
-//! `backend::cpu::rbpf_update::{rbpf_update, rbpf_update_particle}`, on a
+//! `shaders/rbpf_propagate.wgsl`, `shaders/rbpf_update.wgsl` and
+//! `shaders/rbpf_kernel.wgsl` against their CPU twins
+//! `backend::cpu::rbpf_propagate::rbpf_propagate`,
+//! `backend::cpu::rbpf_update::{rbpf_update, rbpf_update_particle}` and
+//! `backend::cpu::rbpf_kernel::rbpf_kernel`, on a
 //! batch of two filters of N = 128 particles (different keys and
 //! measurements per filter, so the per-filter parameters are checked too).
 //! Runs on any adapter (lavapipe in CI); without one it fails unless
@@ -22,6 +24,7 @@
 use auvnav::backend::cpu::kf::{sym, ScalarObs, LP, LV, NL, NSYM};
 use auvnav::backend::cpu::kf_store::KfStore;
 use auvnav::backend::cpu::propagate::ImuStep;
+use auvnav::backend::cpu::rbpf_kernel::{rbpf_kernel, RbpfKernel, KMAX};
 use auvnav::backend::cpu::rbpf_propagate::{rbpf_propagate, RbpfPropagateParams};
 use auvnav::backend::cpu::rbpf_update::{rbpf_update, rbpf_update_particle, RbpfObs};
 use auvnav::backend::cpu::store::Particles;
@@ -332,5 +335,74 @@ fn rbpf_update_matches_the_cpu_for_dvl_fix_and_depth() {
             (0..N).all(|i| cpu[1].1.get(i)[sym(off, off)] < k0.get(i)[sym(off, off)]),
             "{name}: the measured variance did not shrink"
         );
+    }
+}
+
+/// Filter `f`'s Liu-West kernel over `d` components: the mean attitude
+/// level-heading-1 rad (the population's), a mean gyro bias, bandwidth
+/// 0.3 and a correlated covariance (mrad^2, (mrad/s)^2).
+fn liu_west(f: usize, d: usize) -> RbpfKernel {
+    let q = auvnav::attitude::quat_from_euler(0.01, -0.02, 1.0 + 0.1 * f as f64);
+    let mut cov = [[0.0f32; KMAX]; KMAX];
+    for (i, row) in cov.iter_mut().enumerate() {
+        for (j, x) in row.iter_mut().enumerate() {
+            let s = if i < 3 { 1e-3 } else { 1e-4 } * if j < 3 { 1e-3 } else { 1e-4 };
+            *x = s * if i == j {
+                2.0 + i as f32
+            } else {
+                0.4 / (1.0 + (i + j) as f32)
+            };
+        }
+    }
+    RbpfKernel::new(
+        d,
+        [q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32],
+        [1e-3, -5e-4 * f as f32, 2e-4],
+        &cov,
+        0.3,
+    )
+}
+
+/// `shaders/rbpf_kernel.wgsl` against `backend::cpu::rbpf_kernel` (the
+/// Liu-West move after a resampling, `gpu::rbpf_stages` runs it on the
+/// device population): attitude alone (d = 3) and attitude with gyro bias
+/// (d = 6), two filters with their own kernels and keys. Bit equality on
+/// a driver that fuses no multiply-add (the count of differing values is
+/// printed), the scaled bound otherwise; and the move did move: every
+/// attitude, and with d = 6 every bias, changed, the Kalman parts not.
+#[test]
+fn rbpf_kernel_matches_the_cpu() {
+    if gpu_or_skip().is_none() {
+        return;
+    }
+    let ops = GpuOps::shared().expect("kernels");
+    let (p, covs) = population(9);
+    let step = 4242;
+    for d in [3usize, 6] {
+        let kernels: Vec<RbpfKernel> = (0..B).map(|f| liu_west(f, d)).collect();
+        let cpu: Vec<(Particles, KfStore)> = (0..B)
+            .map(|f| {
+                let (mut part, kf) = member(&p, &covs, f);
+                let key = RngKey {
+                    seed: SEED,
+                    filter: FILTER_BASE + f as u32,
+                };
+                rbpf_kernel(&mut part, &kernels[f], &key, step);
+                (part, kf)
+            })
+            .collect();
+        let (state, cov) = soa(&p, &covs);
+        let gs = ops
+            .rbpf_kernel(&state, N as u32, &kernels, SEED, FILTER_BASE, step)
+            .expect("gpu rbpf_kernel");
+        let (p0, _) = member(&p, &covs, 1);
+        let moved = |c: usize| (0..N).all(|i| cpu[1].0.comp(c)[i] != p0.comp(c)[i]);
+        assert!(moved(IQ + 3), "d = {d}: an attitude did not move");
+        assert_eq!(moved(IBG), d == 6, "d = {d}: the gyro biases");
+        assert!(
+            (0..N).all(|i| cpu[1].0.comp(IP)[i] == p0.comp(IP)[i]),
+            "d = {d}: a Kalman mean moved"
+        );
+        compare(&format!("rbpf_kernel d = {d}"), &cpu, &gs, &cov);
     }
 }

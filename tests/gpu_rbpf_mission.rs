@@ -253,12 +253,12 @@ fn drive(f: &mut dyn Filter, samples: &[SensorSample], t_end: f64) -> (Vec<Estim
 /// test's bounds; bit for bit on lavapipe), and the words it moves between
 /// host and device stay within the design's budget: per linear update the
 /// N NIS values down, the N log-weights up and down; per compass stage the
-/// N likelihoods down; per resampling the 16 N state words down and up and
-/// the N ancestors up; per estimate the N weights and a 3-word reference
-/// move up, the 16 N state words and the 46-word mean covariance down; so
-/// at most an eighth of the 122 N words a measurement that the filter moved
-/// when every update read the whole population back (about a tenth on this
-/// stretch).
+/// N likelihoods down; per resampling the 16 N state words down (the
+/// Liu-West kernel's moments), the N ancestors and the kernel's constants
+/// up; per estimate the N weights and a 3-word reference move up, the 16 N
+/// state words and the 46-word mean covariance down; so at most a tenth of
+/// the 122 N words a measurement that the filter moved when every update
+/// read the whole population back (9 N on this stretch).
 #[test]
 fn gpu_rbpf_keeps_its_covariances_on_the_device() {
     if gpu_or_skip().is_none() {
@@ -298,7 +298,7 @@ fn gpu_rbpf_keeps_its_covariances_on_the_device() {
     // every update's worst case is the compass's with all its stages
     let stages = u64::from(pcfg.rbpf.progressive_stages.max(1));
     let budget_down = updates * stages * 2 * n + r * 16 * n + e * (16 * n + 46);
-    let budget_up = updates * stages * n + r * 17 * n + e * (n + 3) + 61 * n;
+    let budget_up = updates * stages * n + r * (n + 48) + e * (n + 3) + 61 * n;
     let before = updates * 122 * n;
     eprintln!(
         "rbpf@gpu, 60 s, N = {N}: {updates} updates, {r} resamplings, {e} estimates; \
@@ -322,8 +322,8 @@ fn gpu_rbpf_keeps_its_covariances_on_the_device() {
         tr.words_up
     );
     assert!(
-        8 * (tr.words_up + tr.words_down) <= before,
-        "{} words moved, not an eighth of {before}",
+        10 * (tr.words_up + tr.words_down) <= before,
+        "{} words moved, not a tenth of {before}",
         tr.words_up + tr.words_down
     );
 }

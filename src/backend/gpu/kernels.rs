@@ -104,6 +104,8 @@ pub enum KernelId {
     RbpfPropagate,
     /// `rbpf_update.wgsl::rbpf_update`.
     RbpfUpdate,
+    /// `rbpf_kernel.wgsl::rbpf_kernel`.
+    RbpfKernel,
     /// `auxiliary.wgsl::look_ahead`.
     LookAhead,
     /// `auxiliary.wgsl::first_stage_decide`.
@@ -120,7 +122,7 @@ use Access::{Read as R, ReadWrite as W, Uniform as U};
 
 impl KernelId {
     /// Every kernel, in [`Kernels`] order.
-    pub const ALL: [KernelId; 50] = [
+    pub const ALL: [KernelId; 51] = [
         KernelId::PhiloxWords,
         KernelId::PhiloxNormals,
         KernelId::Propagate,
@@ -166,6 +168,7 @@ impl KernelId {
         KernelId::ResidualDraw,
         KernelId::RbpfPropagate,
         KernelId::RbpfUpdate,
+        KernelId::RbpfKernel,
         KernelId::LookAhead,
         KernelId::FirstStageDecide,
         KernelId::SecondStage,
@@ -261,6 +264,7 @@ impl KernelId {
                 "rbpf_update",
                 &[(1, R), (2, W), (3, W), (4, W), (5, W)],
             ),
+            KernelId::RbpfKernel => ("rbpf_kernel", "rbpf_kernel", &[(1, R), (2, W)]),
             KernelId::LookAhead => ("auxiliary", "look_ahead", &[(2, R), (3, R), (4, W)]),
             KernelId::FirstStageDecide => (
                 "auxiliary",

@@ -1,6 +1,7 @@
 //! Dispatch of the Rao-Blackwellised filter's kernels,
-//! `shaders/rbpf_propagate.wgsl` (twin: `backend/cpu/rbpf_propagate.rs`)
-//! and `shaders/rbpf_update.wgsl` (twin: `backend/cpu/rbpf_update.rs`),
+//! `shaders/rbpf_propagate.wgsl` (twin: `backend/cpu/rbpf_propagate.rs`),
+//! `shaders/rbpf_update.wgsl` (twin: `backend/cpu/rbpf_update.rs`) and
+//! `shaders/rbpf_kernel.wgsl` (twin: `backend/cpu/rbpf_kernel.rs`),
 //! over a state buffer (16 components, rows `filters * n` apart) and a
 //! covariance buffer (the 45 packed elements of [`crate::backend::cpu::kf`],
 //! rows `filters * n` apart), and their one-shot forms on [`GpuOps`].
@@ -13,6 +14,7 @@ use super::layout::{Dims, ImuStep, KernelParams, SegmentKeys};
 use super::oneshot::GpuOps;
 use super::propagate::ImuBatch;
 use crate::backend::cpu::kf::{LP, LV, NSYM};
+use crate::backend::cpu::rbpf_kernel::{RbpfKernel, KMAX};
 use crate::backend::cpu::rbpf_update::RbpfObs;
 use crate::{Error, Result};
 
@@ -209,6 +211,93 @@ impl RbpfUpdate {
     }
 }
 
+/// One filter's Liu-West kernel as `rbpf_kernel.wgsl` reads it
+/// (`RbpfMove`, 192 bytes; [`RbpfKernel`]'s fields, `h L` row-major).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct RbpfMove {
+    /// Moved components (3 or 6).
+    pub d: u32,
+    /// `a = sqrt(1 - h^2)`.
+    pub shrink: f32,
+    /// Padding.
+    pub pad: [u32; 2],
+    /// Weighted mean attitude (scalar first).
+    pub q_mean: [f32; 4],
+    /// Weighted mean gyro bias (rad/s), then padding.
+    pub bg_mean: [f32; 4],
+    /// `h L`, row-major 6 x 6 (rad, rad/s).
+    pub l: [f32; KMAX * KMAX],
+}
+
+impl RbpfMove {
+    /// The kernel's fields.
+    pub fn from_kernel(k: &RbpfKernel) -> RbpfMove {
+        let b = k.bg_mean;
+        RbpfMove {
+            d: k.d as u32,
+            shrink: k.shrink,
+            pad: [0; 2],
+            q_mean: k.q_mean,
+            bg_mean: [b[0], b[1], b[2], 0.0],
+            l: std::array::from_fn(|i| k.l[i / KMAX][i % KMAX]),
+        }
+    }
+}
+
+/// A planned `rbpf_kernel` move of `state` (see the module docs).
+#[derive(Debug)]
+pub struct RbpfKernelMove {
+    step: Step,
+    moves: GpuBuffer,
+    filters: u32,
+}
+
+impl RbpfKernelMove {
+    /// Plans the move of `filters * n` particles keyed `keys`.
+    pub fn new(
+        ctx: &GpuContext,
+        k: &Kernels,
+        state: &GpuBuffer,
+        n: u32,
+        filters: u32,
+        keys: SegmentKeys,
+    ) -> Result<RbpfKernelMove> {
+        keys.check(filters)?;
+        let moves =
+            ctx.storage_from("rbpf kernels", &vec![RbpfMove::zeroed(); filters as usize])?;
+        let params = KernelParams {
+            components: RBPF_COMPONENTS,
+            stride: n * filters,
+            ..KernelParams::with_dims(Dims::elementwise(n, filters)?).with_keys(keys)
+        };
+        let step = Step::new(ctx, k, KernelId::RbpfKernel, params, &[&moves, state])?;
+        Ok(RbpfKernelMove {
+            step,
+            moves,
+            filters,
+        })
+    }
+
+    /// Uploads each filter's kernel and the step value (no wait).
+    pub fn set(&mut self, ctx: &GpuContext, kernels: &[RbpfKernel], step: u32) -> Result<()> {
+        if kernels.len() != self.filters as usize {
+            return Err(Error::param(
+                "kernel",
+                format!("{} kernels for {} filters", kernels.len(), self.filters),
+            ));
+        }
+        let m: Vec<RbpfMove> = kernels.iter().map(RbpfMove::from_kernel).collect();
+        ctx.write(&self.moves, 0, &m)?;
+        self.step.set_step(ctx, step)
+    }
+
+    /// Records the move.
+    pub fn record(&self, ctx: &GpuContext, k: &Kernels, rec: &mut Recorder) -> Result<()> {
+        self.step.record(ctx, k, rec)
+    }
+}
+
 /// The result of a one-shot [`GpuOps::rbpf_update`]: the state, the
 /// packed covariances, the log-weights and the dry run's NIS.
 #[derive(Debug, Clone, PartialEq)]
@@ -325,6 +414,46 @@ impl GpuOps<'_> {
             logw: self.ctx.read(&lb, 0, total as u64)?,
             nis: self.ctx.read(plan.nis(), 0, total as u64)?,
         })
+    }
+}
+
+impl GpuOps<'_> {
+    /// `state` (rows of `state.len() / 16` particles, segments of `n`)
+    /// moved by `kernels[b]` in filter `b`, filters keyed `(seed,
+    /// filter_base + b)`, step value `step`: shader `rbpf_kernel`.
+    pub fn rbpf_kernel(
+        &self,
+        state: &[f32],
+        n: u32,
+        kernels: &[RbpfKernel],
+        seed: u64,
+        filter_base: u32,
+        step: u32,
+    ) -> Result<Vec<f32>> {
+        let total = state.len() / RBPF_COMPONENTS as usize;
+        if n == 0 || total != n as usize * kernels.len() {
+            return Err(Error::param(
+                "kernel",
+                format!(
+                    "{} kernels for {total} particles in segments of {n}",
+                    kernels.len()
+                ),
+            ));
+        }
+        let sb = self.ctx.storage_from("state", state)?;
+        let mut plan = RbpfKernelMove::new(
+            self.ctx,
+            self.k,
+            &sb,
+            n,
+            kernels.len() as u32,
+            SegmentKeys::filters(seed, filter_base),
+        )?;
+        plan.set(self.ctx, kernels, step)?;
+        let mut rec = self.ctx.recorder();
+        plan.record(self.ctx, self.k, &mut rec)?;
+        self.ctx.submit(rec)?;
+        self.ctx.read(&sb, 0, state.len() as u64)
     }
 }
 

@@ -74,6 +74,10 @@ pub const KERNELS: &[(&str, &str)] = &[
         "rbpf_update",
         include_str!("../../../shaders/rbpf_update.wgsl"),
     ),
+    (
+        "rbpf_kernel",
+        include_str!("../../../shaders/rbpf_kernel.wgsl"),
+    ),
     ("auxiliary", include_str!("../../../shaders/auxiliary.wgsl")),
 ];
 

@@ -102,12 +102,14 @@ pub struct ParticleCore {
     /// queued for it instead of propagated here; `None` (the default)
     /// propagates on the CPU.
     pub deferred: Option<Vec<ImuStep>>,
-    /// Rao-Blackwellised filter whose Kalman covariances live on a device
-    /// ([`super::gpu::rbpf_stages::DeviceStages`]): `kf` on the host is a
-    /// mirror refreshed when read, and a resampling gathers the particle
-    /// store only (the device gathers the covariances by the same
-    /// ancestors). False (the default): the host's `kf` is the filter's.
-    pub kf_on_device: bool,
+    /// Rao-Blackwellised filter whose population (particle store and
+    /// Kalman covariances) lives on a device
+    /// ([`super::gpu::rbpf_stages::DeviceStages`]): `p` and `kf` on the
+    /// host are mirrors refreshed when read, and a resampling draws the
+    /// ancestors and resets the weights but gathers nothing (the device
+    /// gathers both stores by those ancestors). False (the default): the
+    /// host's stores are the filter's.
+    pub population_on_device: bool,
 }
 
 /// The error-space covariance (`n_err x n_err`, row-major, over `[dv, dp,
@@ -265,7 +267,7 @@ impl ParticleCore {
             clock: None,
             fused: true,
             deferred: None,
-            kf_on_device: false,
+            population_on_device: false,
         };
         core.set_anchor();
         Ok(core)
@@ -415,21 +417,23 @@ impl ParticleCore {
             &self.key,
             k,
         )?;
-        match then {
-            None => gather(&self.p, &self.ancestors, &mut self.spare)?,
-            Some((kernel, s)) => gather_jitter(
-                &self.p,
-                &self.ancestors,
-                &mut self.spare,
-                kernel,
-                &self.key,
-                s,
-            )?,
-        }
-        std::mem::swap(&mut self.p, &mut self.spare);
-        if let Some((kf, spare)) = self.kf.as_mut().filter(|_| !self.kf_on_device) {
-            KfStore::gather(kf, &self.ancestors, spare)?;
-            std::mem::swap(kf, spare);
+        if !self.population_on_device {
+            match then {
+                None => gather(&self.p, &self.ancestors, &mut self.spare)?,
+                Some((kernel, s)) => gather_jitter(
+                    &self.p,
+                    &self.ancestors,
+                    &mut self.spare,
+                    kernel,
+                    &self.key,
+                    s,
+                )?,
+            }
+            std::mem::swap(&mut self.p, &mut self.spare);
+            if let Some((kf, spare)) = self.kf.as_mut() {
+                KfStore::gather(kf, &self.ancestors, spare)?;
+                std::mem::swap(kf, spare);
+            }
         }
         let n = self.n() as f32;
         self.w.fill(1.0 / n);

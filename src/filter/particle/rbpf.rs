@@ -81,7 +81,7 @@ use crate::backend::cpu::kf::{sym, ScalarObs, LB, LP, LV, NL, NSYM};
 use crate::backend::cpu::kf_store::KfStore;
 use crate::backend::cpu::normalize::normalize;
 use crate::backend::cpu::propagate::ImuStep;
-use crate::backend::cpu::rbpf_kernel::{rbpf_kernel, RbpfKernel, KMAX};
+use crate::backend::cpu::rbpf_kernel::{RbpfKernel, KMAX};
 use crate::backend::cpu::rbpf_update::{helmert, PseudorangeRows, RbpfObs};
 use crate::backend::cpu::store::Particles;
 use crate::backend::cpu::weight::WeightInput;
@@ -395,8 +395,8 @@ fn particle_kernel(core: &ParticleCore, h: f64) -> RbpfKernel {
 }
 
 /// Resample (particles and covariances) on `stages` and, with a positive
-/// bandwidth, move the attitudes on the host by the kernel built from the
-/// moments before resampling.
+/// bandwidth, move the attitudes there by the kernel built (on the host)
+/// from the moments before resampling.
 fn resample_and_move(core: &mut ParticleCore, h: f64, stages: &mut dyn RbpfStages) -> Result<()> {
     let kernel = if h > 0.0 {
         stages.state_to_host(core)?;
@@ -407,7 +407,7 @@ fn resample_and_move(core: &mut ParticleCore, h: f64, stages: &mut dyn RbpfStage
     stages.resample(core)?;
     if let Some(k) = kernel {
         let s = core.next_step();
-        rbpf_kernel(&mut core.p, &k, &core.key, s);
+        stages.kernel_move(core, &k, s)?;
     }
     Ok(())
 }

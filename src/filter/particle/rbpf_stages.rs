@@ -1,10 +1,11 @@
 //! Where the Rao-Blackwellised filter's per-particle stages run
 //! ([`RbpfStages`]): the stages whose cost grows with the particles'
 //! Kalman parts (the gate's dry run, the Kalman updates, the compass
-//! likelihood, the resampling of particles and covariances) behind one
-//! trait, so that [`super::rbpf`]'s update logic (the gate's decision, the
-//! progressive correction's exponents, the normalisation, the resampling
-//! decision, the Liu-West kernel) is written once and runs over either
+//! likelihood, the resampling of particles and covariances, the Liu-West
+//! kernel move) behind one trait, so that [`super::rbpf`]'s update logic
+//! (the gate's decision, the progressive correction's exponents, the
+//! normalisation, the resampling decision, the Liu-West kernel's
+//! constants) is written once and runs over either
 //! engine: [`HostStages`], the CPU twins on the host's stores, or the
 //! device's kernels ([`super::gpu::rbpf_stages::DeviceStages`]), which
 //! keep the 45 covariance words of every particle on the device.
@@ -15,6 +16,7 @@
 //! before the host reads or writes it.
 
 use super::core::ParticleCore;
+use crate::backend::cpu::rbpf_kernel::{rbpf_kernel, RbpfKernel};
 use crate::backend::cpu::rbpf_update::{rbpf_min_nis, rbpf_update, RbpfObs};
 use crate::backend::cpu::weight::{weight, WeightInput};
 use crate::{Error, Result};
@@ -50,6 +52,10 @@ pub trait RbpfStages {
     /// [`ParticleCore::resample_all`]) and sets the weights uniform; the
     /// host's `core.p` is current afterwards.
     fn resample(&mut self, core: &mut ParticleCore) -> Result<()>;
+
+    /// Moves the particles' attitudes (and gyro biases) by the Liu-West
+    /// kernel `k` with the step value `step` ([`rbpf_kernel`]).
+    fn kernel_move(&mut self, core: &mut ParticleCore, k: &RbpfKernel, step: u32) -> Result<()>;
 }
 
 /// The CPU engine: every stage on the host's stores, by the twins in
@@ -92,5 +98,10 @@ impl RbpfStages for HostStages {
 
     fn resample(&mut self, core: &mut ParticleCore) -> Result<()> {
         core.resample_all()
+    }
+
+    fn kernel_move(&mut self, core: &mut ParticleCore, k: &RbpfKernel, step: u32) -> Result<()> {
+        rbpf_kernel(&mut core.p, k, &core.key, step);
+        Ok(())
     }
 }

@@ -34,12 +34,15 @@ use crate::backend::cpu::estimate::tree_reduce;
 use crate::backend::cpu::kf::NSYM;
 use crate::backend::cpu::kf_store::weighted_mean_from;
 use crate::backend::cpu::propagate::ImuStep;
+use crate::backend::cpu::rbpf_kernel::RbpfKernel;
 use crate::backend::cpu::rbpf_update::RbpfObs;
 use crate::backend::cpu::weight::WeightInput;
 use crate::backend::gpu::context::{GpuBuffer, GpuContext};
 use crate::backend::gpu::kernels::{KernelId, Kernels, Step};
 use crate::backend::gpu::layout::{Dims, KernelParams, SegmentKeys};
-use crate::backend::gpu::rbpf::{RbpfPropagate, RbpfRows, RbpfUpdate, RBPF_COMPONENTS};
+use crate::backend::gpu::rbpf::{
+    RbpfKernelMove, RbpfMove, RbpfPropagate, RbpfRows, RbpfUpdate, RBPF_COMPONENTS,
+};
 use crate::backend::gpu::reduce::{ReduceOp, Reduction, WeightedMeans};
 use crate::backend::gpu::resample::Gather;
 use crate::backend::gpu::weight::Weight;
@@ -148,6 +151,8 @@ pub struct DeviceStages {
     update: RbpfUpdate,
     weight: Weight,
     gather: Gather,
+    gather_state: Gather,
+    kernel: RbpfKernelMove,
     shift: Step,
     shifts: GpuBuffer,
     state_at: Mirror,
@@ -204,6 +209,17 @@ impl DeviceStages {
         let update = RbpfUpdate::new(ctx, k, &state, &cov, &logw, n, 1)?;
         let weight = Weight::new(ctx, k, &state, &loglik, n, 1)?;
         let gather = Gather::new(ctx, k, &ancestors, &cov, &cov_spare, n, 1, NSYM as u32)?;
+        let gather_state = Gather::new(
+            ctx,
+            k,
+            &ancestors,
+            &state,
+            &state_spare,
+            n,
+            1,
+            RBPF_COMPONENTS,
+        )?;
+        let kernel = RbpfKernelMove::new(ctx, k, &state, n, 1, keys)?;
         Ok(DeviceStages {
             ctx,
             k,
@@ -224,6 +240,8 @@ impl DeviceStages {
             update,
             weight,
             gather,
+            gather_state,
+            kernel,
             shift,
             shifts,
             state_at: Mirror::HOST,
@@ -513,26 +531,43 @@ impl RbpfStages for DeviceStages {
         Ok(())
     }
 
+    /// The ancestors drawn on the host from `core.w` (N words up), both
+    /// stores gathered by them on the device (into the spare buffers and
+    /// copied back); nothing comes back.
     fn resample(&mut self, core: &mut ParticleCore) -> Result<()> {
-        if !core.kf_on_device {
+        if !core.population_on_device {
             return Err(Error::Other(
-                "rbpf@gpu: the covariances are not marked as the device's".into(),
+                "rbpf@gpu: the population is not marked as the device's".into(),
             ));
         }
-        // the covariances must be on the device before they are gathered
+        // both stores must be on the device before they are gathered
         self.push(core)?;
-        self.pull_state(core)?;
         core.resample_all()?;
-        self.state_at.host_newer = true;
         self.traffic
             .write(self.ctx, &self.ancestors, &core.ancestors)?;
         let mut rec = self.ctx.recorder();
         self.gather.record(self.ctx, self.k, &mut rec, true)?;
-        let bytes = self.cov.bytes();
+        self.gather_state.record(self.ctx, self.k, &mut rec, true)?;
+        let (cb, sb) = (self.cov.bytes(), self.state.bytes());
         self.ctx
-            .copy(&mut rec, &self.cov_spare, 0, &self.cov, 0, bytes)?;
+            .copy(&mut rec, &self.cov_spare, 0, &self.cov, 0, cb)?;
+        self.ctx
+            .copy(&mut rec, &self.state_spare, 0, &self.state, 0, sb)?;
         self.ctx.submit(rec)?;
+        self.state_at.device_wrote();
         self.cov_at.device_wrote();
+        Ok(())
+    }
+
+    /// The kernel's constants up (48 words), the move on the device.
+    fn kernel_move(&mut self, core: &mut ParticleCore, k: &RbpfKernel, step: u32) -> Result<()> {
+        self.push(core)?;
+        self.traffic.words_up += (std::mem::size_of::<RbpfMove>() / 4) as u64;
+        self.kernel.set(self.ctx, std::slice::from_ref(k), step)?;
+        let mut rec = self.ctx.recorder();
+        self.kernel.record(self.ctx, self.k, &mut rec)?;
+        self.ctx.submit(rec)?;
+        self.state_at.device_wrote();
         Ok(())
     }
 }
