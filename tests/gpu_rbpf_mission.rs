@@ -31,6 +31,15 @@ const T_END: f64 = 1.0e9;
 /// (10 Hz), up to mission time `t_end` (s); the estimates and the filter.
 fn run_until(f: Box<dyn Filter>, log: &MissionLog, t_end: f64) -> (Vec<Estimate>, Navigator) {
     let all = samples(log, f.time());
+    run_samples(f, all, t_end)
+}
+
+/// [`run_until`] over the samples `all`.
+fn run_samples(
+    f: Box<dyn Filter>,
+    all: Vec<SensorSample>,
+    t_end: f64,
+) -> (Vec<Estimate>, Navigator) {
     let mut nav = Navigator::new(f, NavigatorConfig::default()).expect("navigator");
     let mut out = Vec::new();
     let mut imu = 0;
@@ -344,19 +353,7 @@ fn compare_on(
         ..fcfg.particle
     };
     let run = |f: Box<dyn Filter>| {
-        let mut nav = Navigator::new(f, NavigatorConfig::default()).expect("navigator");
-        let mut out = Vec::new();
-        let mut imu = 0;
-        for s in feed(log, init.t).into_iter().take_while(|s| s.t() <= t_end) {
-            let is_imu = matches!(s, SensorSample::Imu(_));
-            nav.push(s).expect("push");
-            if is_imu {
-                imu += 1;
-                if imu % 10 == 0 {
-                    out.push(nav.estimate());
-                }
-            }
-        }
+        let (out, nav) = run_samples(f, feed(log, init.t), t_end);
         (out, nav.filter_stats().clone())
     };
     let cpu = ParticleFilter::new(ParticleKind::Rbpf, &pcfg, fcfg, &init, &log.meta, 9)

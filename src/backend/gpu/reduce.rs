@@ -256,16 +256,84 @@ fn channel_groups(dims: Dims, channels: u32) -> Result<Dims> {
     Ok(Dims { groups, ..dims })
 }
 
-/// Weighted means of the rows of a structure-of-arrays buffer (twin:
-/// `cpu::reduce::weighted_means_rows`): means at `c * segments + b`.
+/// One chain of the moments: a first pass of `kernel` writing per-block
+/// partial sums of `channels` channels (its inputs, then the partials
+/// buffer, bound in that order), their collapse, and the division by the
+/// segments' weight sums (`moments_finalize`) into `out`, `channels *
+/// segments`.
 #[derive(Debug)]
-pub struct WeightedMeans {
+struct ChannelSums {
     first: Step,
     sums: Reduction,
     last: Step,
     _partials: GpuBuffer,
-    means: GpuBuffer,
+    out: GpuBuffer,
 }
+
+impl ChannelSums {
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        ctx: &GpuContext,
+        k: &Kernels,
+        (kernel, label): (KernelId, &str),
+        inputs: &[&GpuBuffer],
+        wsum: &GpuBuffer,
+        (n, segments): (u32, u32),
+        components: u32,
+        channels: u32,
+    ) -> Result<ChannelSums> {
+        let dims = Dims::blocked(n, segments, MOMENT_BLOCK)?;
+        let stride = n * segments;
+        let partials = ctx.storage(
+            &format!("{label} partials"),
+            u64::from(dims.groups) * u64::from(channels),
+        )?;
+        let mut bind: Vec<&GpuBuffer> = inputs.to_vec();
+        bind.push(&partials);
+        let first = Step::new(
+            ctx,
+            k,
+            kernel,
+            KernelParams {
+                components,
+                stride,
+                ..KernelParams::with_dims(channel_groups(dims, channels)?)
+            },
+            &bind,
+        )?;
+        let sums = Reduction::collapse_sums(ctx, k, &partials, dims.blocks, channels * segments)?;
+        let out = ctx.storage(label, u64::from(channels * segments))?;
+        let last = Step::new(
+            ctx,
+            k,
+            KernelId::MomentsFinalize,
+            KernelParams {
+                components: channels,
+                stride,
+                ..KernelParams::with_dims(Dims::elementwise(channels, segments)?)
+            },
+            &[sums.result_or(&partials), wsum, &out],
+        )?;
+        Ok(ChannelSums {
+            first,
+            sums,
+            last,
+            _partials: partials,
+            out,
+        })
+    }
+
+    fn record(&self, ctx: &GpuContext, k: &Kernels, rec: &mut Recorder) -> Result<()> {
+        self.first.record(ctx, k, rec)?;
+        self.sums.record(ctx, k, rec)?;
+        self.last.record(ctx, k, rec)
+    }
+}
+
+/// Weighted means of the rows of a structure-of-arrays buffer (twin:
+/// `cpu::reduce::weighted_means_rows`): means at `c * segments + b`.
+#[derive(Debug)]
+pub struct WeightedMeans(ChannelSums);
 
 impl WeightedMeans {
     /// Plans the means of `rows` (`components` rows of `segments * n`)
@@ -281,66 +349,27 @@ impl WeightedMeans {
         segments: u32,
         components: u32,
     ) -> Result<WeightedMeans> {
-        let dims = Dims::blocked(n, segments, MOMENT_BLOCK)?;
-        let partials = ctx.storage(
-            "mean partials",
-            u64::from(dims.groups) * u64::from(components),
-        )?;
-        let first = Step::new(
+        Ok(WeightedMeans(ChannelSums::new(
             ctx,
             k,
-            KernelId::MomentsMean,
-            moment_params(channel_groups(dims, components)?, components, n * segments),
-            &[weights, rows, &partials],
-        )?;
-        let sums = Reduction::collapse_sums(ctx, k, &partials, dims.blocks, components * segments)?;
-        let means = ctx.storage("means", u64::from(components * segments))?;
-        let last = Step::new(
-            ctx,
-            k,
-            KernelId::MomentsFinalize,
-            finalize_params(components, segments, n * segments)?,
-            &[sums.result_or(&partials), wsum, &means],
-        )?;
-        Ok(WeightedMeans {
-            first,
-            sums,
-            last,
-            _partials: partials,
-            means,
-        })
+            (KernelId::MomentsMean, "means"),
+            &[weights, rows],
+            wsum,
+            (n, segments),
+            components,
+            components,
+        )?))
     }
 
     /// Means, `components * segments`.
     pub fn means(&self) -> &GpuBuffer {
-        &self.means
+        &self.0.out
     }
 
     /// Records the passes.
     pub fn record(&self, ctx: &GpuContext, k: &Kernels, rec: &mut Recorder) -> Result<()> {
-        self.first.record(ctx, k, rec)?;
-        self.sums.record(ctx, k, rec)?;
-        self.last.record(ctx, k, rec)
+        self.0.record(ctx, k, rec)
     }
-}
-
-/// The parameters of a moments pass over `channels` channels of rows
-/// `stride` apart.
-fn moment_params(dims: Dims, channels: u32, stride: u32) -> KernelParams {
-    KernelParams {
-        components: channels,
-        stride,
-        ..KernelParams::with_dims(dims)
-    }
-}
-
-/// The parameters of `moments_finalize` over `channels` channels.
-fn finalize_params(channels: u32, segments: u32, stride: u32) -> Result<KernelParams> {
-    Ok(moment_params(
-        Dims::elementwise(channels, segments)?,
-        channels,
-        stride,
-    ))
 }
 
 /// Weighted mean and covariance of a structure-of-arrays state (twin:
@@ -349,11 +378,7 @@ fn finalize_params(channels: u32, segments: u32, stride: u32) -> Result<KernelPa
 #[derive(Debug)]
 pub struct Moments {
     mean: WeightedMeans,
-    cov_first: Step,
-    cov_sums: Reduction,
-    cov_final: Step,
-    _partials: GpuBuffer,
-    cov: GpuBuffer,
+    cov: ChannelSums,
 }
 
 impl Moments {
@@ -370,35 +395,18 @@ impl Moments {
         segments: u32,
         components: u32,
     ) -> Result<Moments> {
-        let pairs = components * (components + 1) / 2;
-        let dims = Dims::blocked(n, segments, MOMENT_BLOCK)?;
-        let stride = n * segments;
         let mean = WeightedMeans::new(ctx, k, weights, wsum, state, n, segments, components)?;
-        let cov_part = ctx.storage("cov partials", u64::from(dims.groups) * u64::from(pairs))?;
-        let cov_first = Step::new(
+        let cov = ChannelSums::new(
             ctx,
             k,
-            KernelId::MomentsCov,
-            moment_params(channel_groups(dims, pairs)?, components, stride),
-            &[weights, state, mean.means(), &cov_part],
+            (KernelId::MomentsCov, "covariance"),
+            &[weights, state, mean.means()],
+            wsum,
+            (n, segments),
+            components,
+            components * (components + 1) / 2,
         )?;
-        let cov_sums = Reduction::collapse_sums(ctx, k, &cov_part, dims.blocks, pairs * segments)?;
-        let cov = ctx.storage("covariance", u64::from(pairs * segments))?;
-        let cov_final = Step::new(
-            ctx,
-            k,
-            KernelId::MomentsFinalize,
-            finalize_params(pairs, segments, stride)?,
-            &[cov_sums.result_or(&cov_part), wsum, &cov],
-        )?;
-        Ok(Moments {
-            mean,
-            cov_first,
-            cov_sums,
-            cov_final,
-            _partials: cov_part,
-            cov,
-        })
+        Ok(Moments { mean, cov })
     }
 
     /// Means, `components * segments`.
@@ -408,14 +416,12 @@ impl Moments {
 
     /// Covariance upper triangles, `pairs * segments`.
     pub fn cov(&self) -> &GpuBuffer {
-        &self.cov
+        &self.cov.out
     }
 
     /// Records the mean and covariance passes.
     pub fn record(&self, ctx: &GpuContext, k: &Kernels, rec: &mut Recorder) -> Result<()> {
         self.mean.record(ctx, k, rec)?;
-        self.cov_first.record(ctx, k, rec)?;
-        self.cov_sums.record(ctx, k, rec)?;
-        self.cov_final.record(ctx, k, rec)
+        self.cov.record(ctx, k, rec)
     }
 }

@@ -12,11 +12,13 @@
 //! the CPU filter's own update logic ([`ParticleFilter::update_with`])
 //! over the device's per-particle stages ([`DeviceStages`]: the gate's dry
 //! run and the Kalman updates by `rbpf_update.wgsl`, the compass
-//! likelihood by `weight.wgsl`, the covariances' gather by the host's
-//! ancestors), so the covariances stay on the device and the host sees
-//! N-word vectors (log-weights, NIS, likelihoods, ancestors) and, for the
-//! Liu-West kernel after a resampling and for the estimates, the 16-word
-//! particle state ([`DeviceStages`]'s module docs say what moves when).
+//! likelihood by `weight.wgsl`, both stores' gather by the host's
+//! ancestors, the Liu-West move by `rbpf_kernel.wgsl`, the estimate's mean
+//! covariance by `reduce.wgsl`), so the covariances stay on the device and
+//! the host sees N-word vectors (log-weights, NIS, likelihoods, ancestors)
+//! and, for the Liu-West kernel's constants and for the estimates, the
+//! 16-word particle state ([`DeviceStages`]'s module docs say what moves
+//! when).
 //!
 //! Same Philox streams and step counters as the CPU filter (the host's
 //! [`ParticleCore`] numbers the IMU steps, the kernels draw them), and the
@@ -24,11 +26,11 @@
 //! agree to the bit on a driver that fuses no multiply-add (lavapipe;
 //! `tests/gpu_rbpf_kernels.rs`, `tests/gpu_rbpf_mission.rs`).
 //!
-//! Not yet on the device: the Liu-West kernel's moments and move, the
-//! resampling's ancestors and the particle store's gather (on the host
-//! over the read-back 16-word state), the pseudo-range update (on the
-//! host), the estimate's reductions (the host reads the population back
-//! at the output rate); B > 1 batches.
+//! Not yet on the device: the resampling's ancestors (drawn on the host
+//! from the N weights), the moments behind the Liu-West kernel's constants
+//! and the estimate (over the 16-word state read back), the compass's
+//! tempering exponents (over the N likelihoods read back), the pseudo-range
+//! update (on the host); B > 1 batches.
 
 use std::sync::Mutex;
 

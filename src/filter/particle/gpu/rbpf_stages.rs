@@ -3,28 +3,33 @@
 //!
 //! What lives where:
 //! - the Kalman covariances (45 words a particle) stay on the device: the
-//!   propagation (`rbpf_propagate.wgsl`), the gate's dry run and the Kalman
-//!   updates (`rbpf_update.wgsl`) and the resampling's gather
+//!   propagation (`rbpf_propagate.wgsl`), the gate's dry run with the
+//!   Kalman update (`rbpf_update.wgsl`, one pass, undone from the spare
+//!   buffers when the gate rejects) and the resampling's gather
 //!   (`resample.wgsl`'s `gather`, by the host's ancestors) change them
-//!   there; the host reads them only for an estimate or a snapshot;
+//!   there; an estimate reads back only their weighted mean
+//!   (`gpu::reduce::WeightedMeans`, 46 words), a snapshot or an edit on
+//!   the host the whole store;
 //! - the particle state (16 words: attitude, gyro bias, Kalman means) is
-//!   on the device for those stages and the compass likelihood
-//!   (`weight.wgsl`), and comes to the host (16 words a particle) when the
-//!   host's stages need it: the Liu-West kernel's moments and move, the
-//!   resampling's gather of the particle store, the estimate, the GPS
-//!   glitch test; the host's changes go back before the next device stage;
+//!   changed on the device by those stages, the reference moves
+//!   (`shift_positions`) and the Liu-West move (`rbpf_kernel.wgsl`), and
+//!   read by the compass likelihood (`weight.wgsl`); it comes to the host
+//!   (16 words a particle) when the host needs its moments (the Liu-West
+//!   kernel's constants, the estimate, the GPS glitch test) or edits it (a
+//!   reset), and an edit goes back before the next device stage;
 //! - the log-weights, weights and ancestors (N words each) are the host's:
-//!   the gate reads back the N NIS values, an update uploads and reads back
-//!   the N log-weights, the compass reads back the N log-likelihoods, a
-//!   resampling uploads the N ancestors.
+//!   an update reads back the N NIS values and N log-likelihoods (one round
+//!   trip), the compass the N log-likelihoods, a resampling uploads the N
+//!   ancestors, an estimate the N weights.
 //!
 //! So the update logic (gate decision, tempering exponents, normalisation,
-//! resampling decision and ancestors, Liu-West kernel) is the CPU filter's
-//! own code on N-word vectors, and the device's kernels are the CPU
-//! twins' operations in their order: on a driver that fuses no
+//! resampling decision and ancestors, Liu-West kernel constants) is the
+//! CPU filter's own code on N-word vectors, and the device's kernels are
+//! the CPU twins' operations in their order: on a driver that fuses no
 //! multiply-add (lavapipe) the GPU filter gives the CPU filter's bits.
 //! Before this engine every measurement moved the whole population both
-//! ways (61 N words each way); [`Traffic`] counts what moves now.
+//! ways (61 N words each way); [`Traffic`] counts what moves now (about
+//! 9 N words a measurement on the quick mission, `tests/gpu_rbpf_mission.rs`).
 //!
 //! Pseudo-range epochs (linearised per particle at its Kalman mean, not a
 //! kernel yet) run on the host: the population comes back, the host's
