@@ -6,8 +6,9 @@
 #   3. runs the GPU equivalence tests on the hardware adapter (CI=true, so a
 #      missing adapter fails instead of skipping): equivalence.log;
 #   4. runs `auvnav bench --filter F` for bootstrap, MAPR and RBPF at
-#      N = 10^3 .. 10^7 on the GPU (bench_gpu_F.json; RBPF has no GPU path
-#      yet: its GPU records say so) and bootstrap at 10^3 .. 10^6 on the CPU
+#      N = 10^3 .. 10^7 on the GPU (bench_gpu_F.json; the RBPF's records
+#      carry its step and SIR step, no device update figure: part of its
+#      update runs on the host) and bootstrap at 10^3 .. 10^6 on the CPU
 #      for the ratio (bench_cpu.json), each with its figure beside it;
 #   5. runs case 1 of the seed study batched (400 runs, N = 1000, bootstrap
 #      and MAPR, --backend gpu --batch 400) and times it against SPEC's
@@ -40,10 +41,11 @@ if ! timeout 240 cargo build --release --locked --bins --tests >> "$log" 2>&1; t
 fi
 
 say "equivalence tests on the hardware adapter"
-CI=true timeout 120 cargo test --release --locked \
+CI=true timeout 150 cargo test --release --locked \
     --test compare_gpu_cpu --test gpu_equivalence_mission --test gpu_shaders \
     --test gpu_weight --test gpu_stage_debug --test gpu_batch_runs \
     --test gpu_submissions --test gpu_limits --test gpu_context \
+    --test gpu_rbpf_kernels --test gpu_rbpf_mission \
     > "$dest/equivalence.log" 2>&1
 say "equivalence tests: exit $? ($(grep -c '^test .* ok$' "$dest/equivalence.log") ok, $(grep -c 'FAILED' "$dest/equivalence.log") FAILED lines)"
 
