@@ -418,3 +418,27 @@ fn gpu_bench_times_residual_and_metropolis() {
         positive(stage(r, "sir_stages", kernel), "ns_per_step");
     }
 }
+
+/// The GPU Rao-Blackwellised filter's record: its step timed, and the
+/// host-device words of its updates counted (population resident on the
+/// device: well under the 122 N words a measurement of reading it back at
+/// every update, and more than the N log-weights alone).
+#[cfg(feature = "gpu")]
+#[test]
+fn gpu_rbpf_record_counts_its_host_device_words() {
+    if auvnav::backend::gpu::gpu_or_skip().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("rbpf.json");
+    let out_s = out.to_str().expect("utf-8 path");
+    let o = auvnav(&quick_filter("rbpf", "gpu", out_s), &[]);
+    assert!(o.status.success(), "stderr: {}", stderr(&o));
+    let v = read_json(&out);
+    let r = &v["records"][0];
+    assert!(r["error"].is_null(), "{}", r["error"]);
+    positive(r, "step_ns");
+    positive(r, "sir_step_ns");
+    let words = positive(r, "host_device_words_per_update");
+    assert!((1.0..61.0).contains(&words), "{words} N words an update");
+}

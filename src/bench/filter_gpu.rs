@@ -22,6 +22,8 @@ use crate::backend::gpu::GpuContext;
 use crate::filter::api::Filter;
 use crate::filter::config::FilterConfig;
 use crate::filter::particle::config::ParticleKind;
+use crate::filter::particle::gpu::rbpf_stages::Traffic;
+use crate::filter::particle::GpuRbpfFilter;
 use crate::log::MissionMeta;
 use crate::particles::resampling::ResamplingScheme;
 use crate::Result;
@@ -42,6 +44,48 @@ pub fn gpu_filter(
         &MissionMeta::default(),
         BENCH_SEED,
     )
+}
+
+/// The filter a GPU record times: [`gpu_filter`]'s, with the
+/// Rao-Blackwellised filter kept as itself for its host-device traffic.
+enum BenchFilter {
+    Rbpf(Box<GpuRbpfFilter>),
+    Other(Box<dyn Filter>),
+}
+
+impl BenchFilter {
+    fn new(
+        kind: ParticleKind,
+        n: usize,
+        resampling: ResamplingScheme,
+        m: &Mission,
+    ) -> Result<BenchFilter> {
+        Ok(if kind == ParticleKind::Rbpf {
+            BenchFilter::Rbpf(Box::new(GpuRbpfFilter::new(
+                &bench_particle_config(n, resampling),
+                &FilterConfig::default(),
+                &m.initial_state(),
+                &MissionMeta::default(),
+                BENCH_SEED,
+            )?))
+        } else {
+            BenchFilter::Other(gpu_filter(kind, n, resampling, m)?)
+        })
+    }
+
+    fn get(&mut self) -> &mut dyn Filter {
+        match self {
+            BenchFilter::Rbpf(f) => f.as_mut(),
+            BenchFilter::Other(f) => f.as_mut(),
+        }
+    }
+
+    fn traffic(&self) -> Option<Traffic> {
+        match self {
+            BenchFilter::Rbpf(f) => Some(f.traffic()),
+            BenchFilter::Other(_) => None,
+        }
+    }
 }
 
 /// True for a kernel of the weight stage.
@@ -142,7 +186,7 @@ pub fn time_gpu(
     dev_gbps: Option<f64>,
 ) -> Result<BenchRecord> {
     let mut m = Mission::new(inp);
-    let mut f = gpu_filter(kind, n, resampling, &m)?;
+    let mut f = BenchFilter::new(kind, n, resampling, &m)?;
     let nx = if kind == ParticleKind::Rbpf {
         16
     } else {
@@ -153,10 +197,10 @@ pub fn time_gpu(
     rec.state_components = Some(nx);
     rec.adapter = Some(ctx.adapter_info().name.clone());
     for phase in [Phase::Mission(steps as u64), Phase::Sir] {
-        let iters = calibrate(f.as_mut(), &mut m, phase, opts)?;
+        let iters = calibrate(f.get(), &mut m, phase, opts)?;
         let mut samples = Vec::new();
         for _ in 0..opts.repeats.max(1) {
-            samples.push(sample(f.as_mut(), &mut m, phase, iters)?);
+            samples.push(sample(f.get(), &mut m, phase, iters)?);
         }
         let (med, min) = median_and_min(&samples);
         let (med, min) = (med.clone(), min.clone());
@@ -164,10 +208,11 @@ pub fn time_gpu(
         // sample's closing estimate outside the clock: it is no part of
         // the step)
         ctx.set_kernel_clock(true);
+        let before = f.traffic();
         let clocked = match phase {
-            Phase::Mission(_) => sample(f.as_mut(), &mut m, phase, iters),
+            Phase::Mission(_) => sample(f.get(), &mut m, phase, iters),
             Phase::Sir => (0..iters)
-                .try_for_each(|_| m.run_sir(f.as_mut()).map(|_| ()))
+                .try_for_each(|_| m.run_sir(f.get()).map(|_| ()))
                 .map(|()| Sample {
                     secs: 0.0,
                     steps: iters,
@@ -175,9 +220,10 @@ pub fn time_gpu(
                     clock: None,
                 }),
         };
+        let after = f.traffic();
         let clock = ctx.set_kernel_clock(false).unwrap_or_default();
         let clocked = clocked?;
-        std::hint::black_box(f.estimate());
+        std::hint::black_box(f.get().estimate());
         let nn = n as f64;
         let per = |secs: f64, count: u64| (count > 0).then(|| secs * 1e9 / (nn * count as f64));
         let figs = kernel_figures(&clock, n, nx, clocked.steps, dev_gbps);
@@ -195,6 +241,13 @@ pub fn time_gpu(
                 let bytes = bytes_per_iteration(&figs, iters, false) / steps.max(1) as f64;
                 rec.set_floor(bytes, dev_gbps);
                 rec.stages = figs;
+                rec.host_device_words_per_update = before
+                    .zip(after)
+                    .filter(|_| clocked.updates > 0)
+                    .map(|(a, b)| {
+                        let words = (b.words_up - a.words_up) + (b.words_down - a.words_down);
+                        words as f64 / (clocked.updates as f64 * nn)
+                    });
             }
             Phase::Sir => {
                 rec.iters.insert("sir".into(), iters);

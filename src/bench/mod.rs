@@ -21,6 +21,7 @@
 //! | `sir_step_ns` | wall time of one IMU step and one DVL update (the numpy baseline's step), an estimate closing each sample | particle and step |
 //! | `weight_ns` | the weight stage of that SIR loop (one DVL update) | particle and update |
 //! | `noise` | the random draws alone of one propagation step ([`crate::backend::cpu::propagate::imu_noise_sum`]); CPU only | particle and step |
+//! | `host_device_words_per_update` | words moved between host and device by the mission loop's updates and estimates (both ways), GPU Rao-Blackwellised filter only (`gpu::rbpf_stages::Traffic`) | N words and update |
 //!
 //! `stages` (`sir_stages` for the SIR loop) holds every CPU stage or GPU
 //! kernel with its calls, ns per call and per IMU step, bytes and flops
@@ -36,7 +37,7 @@
 //! latency each and do not add up to `step_ns`, which is timed without.
 //! The GPU path runs every kind of `--filter` (bootstrap, regularised, MCL,
 //! auxiliary and MAPR through the update plan; the Rao-Blackwellised
-//! filter with its prediction on the device); a kind without one would get
+//! filter with its population on the device); a kind without one would get
 //! a GPU record whose `error` says so, listed under `unsupported`, and the
 //! command would still succeed.
 //!

@@ -162,6 +162,11 @@ pub struct BenchRecord {
     /// the byte accounting at 3.35 TB/s (ms; bandwidth-bound, dispatch
     /// latency not included). SPEC's target: 0.2 ms.
     pub h100_step_ms_at_1e6: Option<f64>,
+    /// GPU Rao-Blackwellised filter: words moved between host and device
+    /// per measurement update of the mission loop, in units of N (both
+    /// ways, estimates included; `gpu::rbpf_stages::Traffic`). Reading the
+    /// whole population back at every update would be 122.
+    pub host_device_words_per_update: Option<f64>,
 }
 
 impl BenchRecord {
@@ -198,6 +203,7 @@ impl BenchRecord {
             floor_fraction: None,
             sir_bytes_per_particle: None,
             sir_dispatches: None,
+            host_device_words_per_update: None,
             h100_step_ms_at_1e6: None,
         }
     }
