@@ -261,7 +261,7 @@ fn drive(f: &mut dyn Filter, samples: &[SensorSample], t_end: f64) -> (Vec<Estim
 /// the GPU filter's estimates equal the CPU filter's (within the mission
 /// test's bounds; bit for bit on lavapipe), and the words it moves between
 /// host and device stay within the design's budget: per linear update the
-/// N NIS values down, the N log-weights up and down; per compass stage the
+/// N NIS values and the N log-likelihoods down; per compass stage the
 /// N likelihoods down; per resampling the 16 N state words down (the
 /// Liu-West kernel's moments), the N ancestors and the kernel's constants
 /// up; per estimate the N weights and a 3-word reference move up, the 16 N

@@ -102,14 +102,6 @@ pub struct ParticleCore {
     /// queued for it instead of propagated here; `None` (the default)
     /// propagates on the CPU.
     pub deferred: Option<Vec<ImuStep>>,
-    /// Rao-Blackwellised filter whose population (particle store and
-    /// Kalman covariances) lives on a device
-    /// ([`super::gpu::rbpf_stages::DeviceStages`]): `p` and `kf` on the
-    /// host are mirrors refreshed when read, and a resampling draws the
-    /// ancestors and resets the weights but gathers nothing (the device
-    /// gathers both stores by those ancestors). False (the default): the
-    /// host's stores are the filter's.
-    pub population_on_device: bool,
 }
 
 /// The error-space covariance (`n_err x n_err`, row-major, over `[dv, dp,
@@ -267,7 +259,6 @@ impl ParticleCore {
             clock: None,
             fused: true,
             deferred: None,
-            population_on_device: false,
         };
         core.set_anchor();
         Ok(core)
@@ -286,6 +277,17 @@ impl ParticleCore {
         if self.step.wrapping_sub(base) < UPDATE_STEPS {
             self.step = base.wrapping_add(UPDATE_STEPS);
         }
+    }
+
+    /// True for a Rao-Blackwellised filter whose propagation is deferred
+    /// to a device ([`Self::deferred`]): its population (particle store and
+    /// Kalman covariances) lives there
+    /// ([`super::gpu::rbpf_stages::DeviceStages`]), `p` and `kf` on the
+    /// host are mirrors refreshed when read, and a resampling draws the
+    /// ancestors and resets the weights but gathers nothing (the device
+    /// gathers both stores by those ancestors).
+    pub fn population_on_device(&self) -> bool {
+        self.deferred.is_some()
     }
 
     /// The next step counter value.
@@ -417,7 +419,7 @@ impl ParticleCore {
             &self.key,
             k,
         )?;
-        if !self.population_on_device {
+        if !self.population_on_device() {
             match then {
                 None => gather(&self.p, &self.ancestors, &mut self.spare)?,
                 Some((kernel, s)) => gather_jitter(

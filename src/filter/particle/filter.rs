@@ -248,12 +248,7 @@ impl ParticleFilter {
         };
         stage_clock::stop(&mut core.clock, FilterStage::Normalise, t0);
         let t0 = stage_clock::start(&core.clock);
-        if core.kind == ParticleKind::Rbpf {
-            let (ess, degenerate, _) = decision;
-            rbpf::after_weight(core, ess, degenerate, stages)?;
-        } else {
-            staged::after_weight(core, &self.plan, base, decision, pin.as_ref())?;
-        }
+        staged::after_weight(core, &self.plan, base, decision, pin.as_ref(), stages)?;
         stage_clock::stop(&mut core.clock, FilterStage::After, t0);
         core.end_update(base);
         core.set_anchor();

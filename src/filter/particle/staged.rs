@@ -21,7 +21,7 @@
 
 use super::core::ParticleCore;
 use super::plan::{Stage, UpdatePlan};
-use super::rbpf_stages::HostStages;
+use super::rbpf_stages::RbpfStages;
 use super::{bootstrap, mapr, mcl, rbpf};
 use crate::backend::cpu::inject::Pinned;
 use crate::backend::cpu::jitter::Kernel;
@@ -31,16 +31,18 @@ use crate::{Error, Result};
 /// Runs `plan`'s stages on `core` after the weighting of the update based
 /// at `base`: `ess`, `degenerate` and `all_zero` are the normalisation's
 /// (degenerate: every weight zero or N_eff below `collapse_ess`), `pin` the
-/// measurement's pinned sub-state (MCL, MAPR).
+/// measurement's pinned sub-state (MCL, MAPR); the Rao-Blackwellised
+/// filter's step runs on `stages` (its engine, [`super::rbpf_stages`]).
 pub fn after_weight(
     core: &mut ParticleCore,
     plan: &UpdatePlan,
     base: u32,
     (ess, degenerate, all_zero): (f32, bool, bool),
     pin: Option<&Pinned>,
+    stages: &mut dyn RbpfStages,
 ) -> Result<()> {
     if plan.kind == super::config::ParticleKind::Rbpf {
-        return rbpf::after_weight(core, ess, degenerate, &mut HostStages);
+        return rbpf::after_weight(core, ess, degenerate, stages);
     }
     let n = core.n();
     let (decided, _) = plan.decide(ess, all_zero, n);

@@ -124,7 +124,6 @@ impl GpuRbpfFilter {
     ) -> Result<GpuRbpfFilter> {
         let mut cpu = ParticleFilter::new(ParticleKind::Rbpf, pcfg, fcfg, init, meta, seed)?;
         cpu.core_mut().deferred = Some(Vec::new());
-        cpu.core_mut().population_on_device = true;
         let (ctx, k) = Kernels::shared()?;
         let n = u32::try_from(pcfg.particles)
             .map_err(|_| Error::param("particles", "more than 2^32 - 1 particles"))?;

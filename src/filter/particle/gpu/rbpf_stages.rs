@@ -140,7 +140,9 @@ pub struct DeviceStages {
     state: GpuBuffer,
     cov: GpuBuffer,
     cov_spare: GpuBuffer,
-    logw: GpuBuffer,
+    /// Each particle's log-likelihood of the latest measurement (cleared
+    /// before each; the Kalman update's `logw` binding and the compass
+    /// weight's), read back for the host to add.
     loglik: GpuBuffer,
     ancestors: GpuBuffer,
     weights: GpuBuffer,
@@ -179,7 +181,6 @@ impl DeviceStages {
         let state = ctx.storage("rbpf state", words * u64::from(RBPF_COMPONENTS))?;
         let cov = ctx.storage("rbpf covariances", words * NSYM as u64)?;
         let cov_spare = ctx.storage("rbpf covariances (gathered)", words * NSYM as u64)?;
-        let logw = ctx.storage("rbpf log-weights", words)?;
         let loglik = ctx.storage("rbpf log-likelihoods", words)?;
         let ancestors = ctx.storage("rbpf ancestors", words)?;
         let weights = ctx.storage("rbpf weights", words)?;
@@ -211,7 +212,7 @@ impl DeviceStages {
             &[&state, &shifts],
         )?;
         let prop = RbpfPropagate::new(ctx, k, &state, &cov, n, 1, keys, IMU_CAPACITY as u32)?;
-        let update = RbpfUpdate::new(ctx, k, &state, &cov, &logw, n, 1)?;
+        let update = RbpfUpdate::new(ctx, k, &state, &cov, &loglik, n, 1)?;
         let weight = Weight::new(ctx, k, &state, &loglik, n, 1)?;
         let gather = Gather::new(ctx, k, &ancestors, &cov, &cov_spare, n, 1, NSYM as u32)?;
         let gather_state = Gather::new(
@@ -232,7 +233,6 @@ impl DeviceStages {
             state,
             cov,
             cov_spare,
-            logw,
             loglik,
             ancestors,
             weights,
@@ -323,11 +323,17 @@ impl DeviceStages {
         let rows: Vec<f32> =
             self.traffic
                 .read(self.ctx, rec, &self.state, n * RBPF_COMPONENTS as usize)?;
-        for (c, row) in rows.chunks_exact(n).enumerate() {
+        self.state_read_back(core, &rows);
+        Ok(())
+    }
+
+    /// The device's state rows `rows` (16 of N) into the host's store,
+    /// which is then current.
+    fn state_read_back(&mut self, core: &mut ParticleCore, rows: &[f32]) {
+        for (c, row) in rows.chunks_exact(self.len()).enumerate() {
             core.p.comp_mut(c).copy_from_slice(row);
         }
         self.state_at.host_current = true;
-        Ok(())
     }
 
     /// Reads the covariances back when the device's are newer (an
@@ -386,11 +392,7 @@ impl DeviceStages {
         }
         let out: Vec<f32> = self.traffic.read(self.ctx, rec, &self.out, words)?;
         if pull {
-            let n = self.len();
-            for (c, row) in out[head..].chunks_exact(n).enumerate() {
-                core.p.comp_mut(c).copy_from_slice(row);
-            }
-            self.state_at.host_current = true;
+            self.state_read_back(core, &out[head..]);
         }
         Ok(weighted_mean_from(&out[NSYM..head], || {
             out[..NSYM].to_vec()
@@ -412,9 +414,10 @@ impl DeviceStages {
         self.ctx.submit(rec)
     }
 
-    /// Records the Kalman update of the rows last set, the log-weights
-    /// buffer cleared first (so it ends holding each particle's
-    /// log-likelihood, which the host adds as the CPU twin does), and the
+    /// Records the Kalman update of the rows last set into the cleared
+    /// log-likelihood buffer (the kernel adds each particle's
+    /// log-likelihood to it; the host then adds it to its log-weights as
+    /// the CPU twin does), and the
     /// copies of the NIS and likelihoods into the read-back buffer; with
     /// `backup`, the population is first copied to the spare buffers.
     fn record_update(&self, backup: bool) -> Result<crate::backend::gpu::context::Recorder> {
@@ -426,12 +429,13 @@ impl DeviceStages {
             self.ctx
                 .copy(&mut rec, &self.cov, 0, &self.cov_spare, 0, cb)?;
         }
-        self.ctx.clear(&mut rec, &self.logw);
+        self.ctx.clear(&mut rec, &self.loglik);
         self.update.record(self.ctx, self.k, &mut rec)?;
-        let nb = self.logw.bytes();
+        let nb = self.loglik.bytes();
         self.ctx
             .copy(&mut rec, self.update.nis(), 0, &self.out, 0, nb)?;
-        self.ctx.copy(&mut rec, &self.logw, 0, &self.out, nb, nb)?;
+        self.ctx
+            .copy(&mut rec, &self.loglik, 0, &self.out, nb, nb)?;
         Ok(rec)
     }
 
@@ -540,7 +544,7 @@ impl RbpfStages for DeviceStages {
     /// stores gathered by them on the device (into the spare buffers and
     /// copied back); nothing comes back.
     fn resample(&mut self, core: &mut ParticleCore) -> Result<()> {
-        if !core.population_on_device {
+        if !core.population_on_device() {
             return Err(Error::Other(
                 "rbpf@gpu: the population is not marked as the device's".into(),
             ));
