@@ -261,15 +261,19 @@ fn drive(f: &mut dyn Filter, samples: &[SensorSample], t_end: f64) -> (Vec<Estim
 /// the GPU filter's estimates equal the CPU filter's (within the mission
 /// test's bounds; bit for bit on lavapipe), and the words it moves between
 /// host and device stay within the design's budget: per linear update the
-/// N NIS values and the N log-likelihoods down; per compass stage the
-/// N likelihoods down; per resampling the 16 N state words down (the
-/// Liu-West kernel's moments), the N ancestors and the kernel's constants
-/// up; per estimate the N weights and a 3-word reference move up, the 16 N
-/// state words and the 46-word mean covariance down; so at most a tenth of
-/// the 122 N words a measurement that the filter moved when every update
-/// read the whole population back (9 N on this stretch).
+/// N NIS values and the N log-likelihoods down; per compass stage the N
+/// likelihoods down (stages beyond the first are progressive ones); per
+/// resampling the N ancestors, the N weights and the reference index for
+/// the moments and the Liu-West kernel's 48 constants up, the moments down
+/// (weight sum, reference quaternion, 16 means, 120 covariance words); per
+/// estimate the N weights, the reference index and a 3-word reference move
+/// up, the moments and the 45-word mean Kalman covariance down; the
+/// population up once (61 N). No particle state comes back (the clean log
+/// has no GPS rejection, whose glitch test reads the positions): about 2.6
+/// N words a measurement where the filter moved 122 N when every update
+/// read the whole population back.
 #[test]
-fn gpu_rbpf_keeps_its_covariances_on_the_device() {
+fn gpu_rbpf_keeps_its_population_on_the_device() {
     if gpu_or_skip().is_none() {
         return;
     }
@@ -305,9 +309,9 @@ fn gpu_rbpf_keeps_its_covariances_on_the_device() {
     let n = N as u64;
     let (e, r) = (cpu.len() as u64, ps.resamples);
     // every update's worst case is the compass's with all its stages
-    let stages = u64::from(pcfg.rbpf.progressive_stages.max(1));
-    let budget_down = updates * stages * 2 * n + r * 16 * n + e * (16 * n + 46);
-    let budget_up = updates * stages * n + r * (n + 48) + e * (n + 3) + 61 * n;
+    let moments = 5 + 16 + 120;
+    let budget_down = updates * 2 * n + ps.progressive * n + r * moments + e * (moments + 45);
+    let budget_up = r * (2 * n + 1 + 48) + e * (n + 1 + 3) + 61 * n;
     let before = updates * 122 * n;
     eprintln!(
         "rbpf@gpu, 60 s, N = {N}: {updates} updates, {r} resamplings, {e} estimates; \
@@ -331,8 +335,8 @@ fn gpu_rbpf_keeps_its_covariances_on_the_device() {
         tr.words_up
     );
     assert!(
-        10 * (tr.words_up + tr.words_down) <= before,
-        "{} words moved, not a tenth of {before}",
+        30 * (tr.words_up + tr.words_down) <= before,
+        "{} words moved, not a thirtieth of {before}",
         tr.words_up + tr.words_down
     );
 }

@@ -32,6 +32,7 @@
 //! | trig | [`trig`] | straight-line `atan2` and `asin` (the compass weight's, bit for bit the shader's) |
 
 pub mod auxiliary;
+pub mod error_moments;
 pub mod estimate;
 pub mod expfix;
 pub mod gather;

@@ -422,15 +422,28 @@ pub fn weighted_moments_rows(
     rows: &[&[f32]],
     seg_len: usize,
 ) -> (Vec<f32>, Vec<f32>) {
+    let means = weighted_means_rows(w, wsum, rows, seg_len);
+    let cov = weighted_cov_rows(w, wsum, rows, &means, seg_len);
+    (means, cov)
+}
+
+/// The covariance of [`weighted_moments`] alone, about given `means`
+/// (`[c * segments + seg]`), over component rows (see [`moments_cov`]):
+/// the upper triangle `[q * segments + seg]`.
+pub fn weighted_cov_rows(
+    w: &[f32],
+    wsum: &[f32],
+    rows: &[&[f32]],
+    means: &[f32],
+    seg_len: usize,
+) -> Vec<f32> {
     let segments = wsum.len();
     let blocks = block_count(seg_len, MOMENT_BLOCK);
-    let means = weighted_means_rows(w, wsum, rows, seg_len);
-    let first = moments_cov(w, rows, &means, seg_len, segments);
+    let first = moments_cov(w, rows, means, seg_len, segments);
     let components = rows.len();
     let pairs = components * (components + 1) / 2;
     let sums = collapse_partials(first, blocks, pairs * segments, reduce_sum);
-    let cov = moments_finalize(&sums, wsum);
-    (means, cov)
+    moments_finalize(&sums, wsum)
 }
 
 /// Weighted mean and covariance of the state of each segment, in the GPU's

@@ -116,13 +116,17 @@ pub enum KernelId {
     KeepProposal,
     /// `auxiliary.wgsl::merge_first_stage`.
     MergeFirstStage,
+    /// `error_moments.wgsl::align_quaternions`.
+    AlignQuaternions,
+    /// `error_moments.wgsl::error_rows`.
+    ErrorRows,
 }
 
 use Access::{Read as R, ReadWrite as W, Uniform as U};
 
 impl KernelId {
     /// Every kernel, in [`Kernels`] order.
-    pub const ALL: [KernelId; 51] = [
+    pub const ALL: [KernelId; 53] = [
         KernelId::PhiloxWords,
         KernelId::PhiloxNormals,
         KernelId::Propagate,
@@ -174,6 +178,8 @@ impl KernelId {
         KernelId::SecondStage,
         KernelId::KeepProposal,
         KernelId::MergeFirstStage,
+        KernelId::AlignQuaternions,
+        KernelId::ErrorRows,
     ];
 
     /// (shader file, entry point, bindings after the params uniform).
@@ -280,6 +286,16 @@ impl KernelId {
             KernelId::MergeFirstStage => {
                 ("auxiliary", "merge_first_stage", &[(5, W), (6, W), (7, W)])
             }
+            KernelId::AlignQuaternions => (
+                "error_moments",
+                "align_quaternions",
+                &[(1, R), (2, R), (4, W)],
+            ),
+            KernelId::ErrorRows => (
+                "error_moments",
+                "error_rows",
+                &[(1, R), (2, R), (3, R), (4, W)],
+            ),
         }
     }
 

@@ -3,6 +3,7 @@
 //! dispatches through it and mirror the CPU twins in `backend/cpu`.
 pub mod adapter;
 pub mod context;
+pub mod error_moments;
 pub mod kernel_clock;
 pub mod kernels;
 pub mod layout;

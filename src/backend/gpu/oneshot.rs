@@ -4,6 +4,7 @@
 //! which keeps its plans and its state on the device.
 
 use super::context::GpuContext;
+use super::error_moments::ErrorMoments;
 use super::kernels::{KernelId, Kernels, Step};
 use super::layout::{Dims, ImuStep, KernelParams, RngParams, SegmentKeys};
 use super::propagate::Propagate;
@@ -126,6 +127,43 @@ impl<'a> GpuOps<'a> {
         let means = self
             .ctx
             .read(plan.means(), 0, u64::from(components * segments))?;
+        let cov = self.ctx.read(plan.cov(), 0, u64::from(pairs * segments))?;
+        Ok((means, cov))
+    }
+
+    /// The error-space moments of `state` (`nx` rows of `w.len()`),
+    /// segments of `n`, with segment weight sums `wsum` and reference
+    /// particles `reference` (one per segment): the aligned rows' means
+    /// (`nx * segments`) and the error covariance's upper triangles
+    /// (`pairs * segments`), `gpu::error_moments::ErrorMoments`.
+    pub fn error_moments(
+        &self,
+        w: &[f32],
+        wsum: &[f32],
+        state: &[f32],
+        reference: &[u32],
+        (n, nx): (u32, u32),
+    ) -> Result<(Vec<f32>, Vec<f32>)> {
+        let segments = segments_of(w.len(), n)?;
+        if state.len() != w.len() * nx as usize
+            || wsum.len() != segments as usize
+            || reference.len() != segments as usize
+        {
+            return Err(Error::param(
+                "state",
+                "state, weight sums or references of the wrong length",
+            ));
+        }
+        let wb = self.ctx.storage_from("weights", w)?;
+        let sb = self.ctx.storage_from("weight sums", wsum)?;
+        let xb = self.ctx.storage_from("state", state)?;
+        let plan = ErrorMoments::new(self.ctx, self.k, &wb, &sb, &xb, n, segments, nx)?;
+        self.ctx.write(plan.reference(), 0, reference)?;
+        let mut rec = self.ctx.recorder();
+        plan.record(self.ctx, self.k, &mut rec)?;
+        self.ctx.submit(rec)?;
+        let (m, pairs) = plan.words();
+        let means = self.ctx.read(plan.means(), 0, u64::from(m * segments))?;
         let cov = self.ctx.read(plan.cov(), 0, u64::from(pairs * segments))?;
         Ok((means, cov))
     }

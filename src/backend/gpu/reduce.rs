@@ -372,13 +372,58 @@ impl WeightedMeans {
     }
 }
 
+/// Weighted covariance of the rows of a structure-of-arrays buffer about
+/// given means (twin: `cpu::reduce::weighted_cov_rows`): the upper
+/// triangle at `q * segments + b`.
+#[derive(Debug)]
+pub struct Covariance(ChannelSums);
+
+impl Covariance {
+    /// Plans the covariance of `rows` (`components` rows of `segments *
+    /// n`) about `means` (`c * segments + b`) under `weights` with segment
+    /// sums `wsum`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        ctx: &GpuContext,
+        k: &Kernels,
+        weights: &GpuBuffer,
+        wsum: &GpuBuffer,
+        rows: &GpuBuffer,
+        means: &GpuBuffer,
+        n: u32,
+        segments: u32,
+        components: u32,
+    ) -> Result<Covariance> {
+        Ok(Covariance(ChannelSums::new(
+            ctx,
+            k,
+            (KernelId::MomentsCov, "covariance"),
+            &[weights, rows, means],
+            wsum,
+            (n, segments),
+            components,
+            components * (components + 1) / 2,
+        )?))
+    }
+
+    /// Covariance upper triangles, `pairs * segments`.
+    pub fn cov(&self) -> &GpuBuffer {
+        &self.0.out
+    }
+
+    /// Records the passes.
+    pub fn record(&self, ctx: &GpuContext, k: &Kernels, rec: &mut Recorder) -> Result<()> {
+        self.0.record(ctx, k, rec)
+    }
+}
+
 /// Weighted mean and covariance of a structure-of-arrays state (twin:
 /// `cpu::reduce::weighted_moments`): means at `c * segments + b`, the upper
 /// triangle of the covariance at `q * segments + b`.
 #[derive(Debug)]
 pub struct Moments {
     mean: WeightedMeans,
-    cov: ChannelSums,
+    cov: Covariance,
 }
 
 impl Moments {
@@ -396,15 +441,16 @@ impl Moments {
         components: u32,
     ) -> Result<Moments> {
         let mean = WeightedMeans::new(ctx, k, weights, wsum, state, n, segments, components)?;
-        let cov = ChannelSums::new(
+        let cov = Covariance::new(
             ctx,
             k,
-            (KernelId::MomentsCov, "covariance"),
-            &[weights, state, mean.means()],
+            weights,
             wsum,
-            (n, segments),
+            state,
+            mean.means(),
+            n,
+            segments,
             components,
-            components * (components + 1) / 2,
         )?;
         Ok(Moments { mean, cov })
     }
@@ -416,7 +462,7 @@ impl Moments {
 
     /// Covariance upper triangles, `pairs * segments`.
     pub fn cov(&self) -> &GpuBuffer {
-        &self.cov.out
+        self.cov.cov()
     }
 
     /// Records the mean and covariance passes.

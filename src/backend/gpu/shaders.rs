@@ -79,6 +79,10 @@ pub const KERNELS: &[(&str, &str)] = &[
         include_str!("../../../shaders/rbpf_kernel.wgsl"),
     ),
     ("auxiliary", include_str!("../../../shaders/auxiliary.wgsl")),
+    (
+        "error_moments",
+        include_str!("../../../shaders/error_moments.wgsl"),
+    ),
 ];
 
 const IMPORT: &str = "//#import ";

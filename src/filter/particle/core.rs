@@ -20,6 +20,7 @@ use super::auxiliary::AuxiliaryState;
 use super::config::{ParticleConfig, ParticleKind, ResamplePolicy};
 use super::setup::ParticleSetup;
 use super::stage_clock::{self, FilterStage, StageClock};
+use crate::backend::cpu::error_moments::error_moments;
 use crate::backend::cpu::estimate::{argmax, weighted_moments, Moments};
 use crate::backend::cpu::gather::gather;
 use crate::backend::cpu::jitter::{gather_jitter, h_opt, jitter, Kernel};
@@ -527,17 +528,33 @@ impl ParticleCore {
         }
     }
 
-    /// The estimate: weighted mean and covariance (see [`Moments`]).
+    /// The estimate: weighted mean and covariance (see [`Moments`]); the
+    /// Rao-Blackwellised filter's from [`Self::error_moments`] and its
+    /// Kalman covariances' weighted mean.
     pub fn estimate(&self) -> Estimate {
-        let kalman = self.kf.as_ref().map(|(kf, _)| kf.weighted_mean(&self.w));
-        self.estimate_with(kalman.as_ref())
+        match self.kf.as_ref() {
+            Some((kf, _)) => {
+                let mean_p = kf.weighted_mean(&self.w);
+                self.estimate_from(self.error_moments(), Some(&mean_p))
+            }
+            None => self.estimate_from(self.moments_with(&self.w), None),
+        }
     }
 
-    /// [`Self::estimate`] with the weighted mean of the Rao-Blackwellised
-    /// filter's Kalman covariances given (packed; computed where the
-    /// covariances live), `None` for a filter without them.
-    pub fn estimate_with(&self, kalman_mean: Option<&[f32; NSYM]>) -> Estimate {
-        let mut m = self.moments_with(&self.w);
+    /// The population's moments under `self.w` in the error space,
+    /// quaternions aligned to the heaviest particle's, in the GPU's tree
+    /// order ([`error_moments`], twin of the device's
+    /// `gpu::error_moments::ErrorMoments`): the Rao-Blackwellised filter's
+    /// moments on both backends.
+    pub fn error_moments(&self) -> Moments {
+        error_moments(&self.p, &self.w, argmax(&self.w))
+    }
+
+    /// [`Self::estimate`] from the population's moments `m` and the
+    /// weighted mean of the Rao-Blackwellised filter's Kalman covariances
+    /// (packed; both computed where the population lives), `None` for a
+    /// filter without them.
+    pub fn estimate_from(&self, mut m: Moments, kalman_mean: Option<&[f32; NSYM]>) -> Estimate {
         if let Some(mean_p) = kalman_mean {
             super::rbpf::add_kalman_covariance(&mut m, mean_p);
         }

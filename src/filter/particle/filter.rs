@@ -32,9 +32,11 @@ use super::plan::UpdatePlan;
 use super::rbpf_stages::{HostStages, RbpfStages};
 use super::stage_clock::{self, FilterStage, StageClock};
 use super::{auxiliary, depth_gate, gps_gate, rbpf, staged};
+use crate::backend::cpu::estimate::Moments;
 use crate::backend::cpu::kf::NSYM;
 use crate::filter::admit::admit;
 use crate::filter::api::ParticleStats;
+use crate::particles::state::IP;
 use std::sync::Mutex;
 
 use crate::backend::cpu::reduce::position_mean;
@@ -178,19 +180,39 @@ impl ParticleFilter {
         Ok(outcome)
     }
 
-    /// [`Filter::estimate`] with the weighted mean of the Kalman
-    /// covariances given (the GPU filter reduces them on the device,
-    /// [`super::gpu::GpuRbpfFilter`]), the population's moments from the
-    /// host's store.
-    pub fn estimate_with(&self, kalman_mean: &[f32; NSYM]) -> Estimate {
-        self.estimate_shifting(self.core.estimate_with(Some(kalman_mean)))
+    /// [`Filter::estimate`] from the population's moments `m` and the
+    /// weighted mean of the Kalman covariances, both reduced where the
+    /// population lives (the GPU filter's on the device,
+    /// [`super::gpu::GpuRbpfFilter`]).
+    ///
+    /// The reference move comes from `m`'s mean position when no earlier
+    /// move is pending (the same bits as [`position_mean`] of the host's
+    /// store: the moments' means are its tree); with moves pending it is
+    /// decided on the host's store, which must then be current.
+    pub fn estimate_from(&self, m: Moments, kalman_mean: &[f32; NSYM]) -> Estimate {
+        let mean = (m.sum_w > 0.0 && m.sum_w.is_finite())
+            .then(|| [m.mean[IP], m.mean[IP + 1], m.mean[IP + 2]])
+            .filter(|d| d.iter().all(|x| x.is_finite()));
+        let e = self.core.estimate_from(m, Some(kalman_mean));
+        self.shift_to(e, Some(mean))
     }
 
     /// Decides the reference move of estimate `e` (see the module docs).
     fn estimate_shifting(&self, e: Estimate) -> Estimate {
+        self.shift_to(e, None)
+    }
+
+    /// Decides the reference move of estimate `e`: to the population's
+    /// weighted mean position, `mean` where given and no earlier move is
+    /// pending (`Some(None)`: not finite, no move), else reduced over the
+    /// host's store with the pending moves applied.
+    fn shift_to(&self, e: Estimate, mean: Option<Option<[f32; 3]>>) -> Estimate {
         let mut shifts = self.shifts.lock();
-        let rows = self.core.shifted_positions(&shifts);
-        if let Some(d) = position_mean(&self.core.w, &rows) {
+        let d = match mean {
+            Some(d) if shifts.is_empty() => d,
+            _ => position_mean(&self.core.w, &self.core.shifted_positions(&shifts)),
+        };
+        if let Some(d) = d {
             shifts.push(d);
         }
         e

@@ -69,7 +69,9 @@
 //!
 //! The estimate is the mixture's: the weighted mean of the particles'
 //! Kalman means and attitudes, the covariance of the means plus the
-//! weighted mean of the Kalman covariances.
+//! weighted mean of the Kalman covariances. Its moments (and the Liu-West
+//! kernel's) are [`crate::backend::cpu::error_moments`]'s, in the GPU's
+//! reduction tree, so the device reduces them where the population lives.
 
 use super::config::RbpfParams;
 use super::core::{initial_error_covariance, spread_population, ParticleCore};
@@ -379,9 +381,9 @@ pub fn tempering_step(logw: &[f32], ll: &[f32], left: f32, target: f32) -> f32 {
 }
 
 /// The Liu-West kernel of bandwidth `h` for the particle part (attitude,
-/// and the gyro bias when carried) under the current weights.
-fn particle_kernel(core: &ParticleCore, h: f64) -> RbpfKernel {
-    let m = core.moments_with(&core.w);
+/// and the gyro bias when carried) from the population's moments `m`
+/// under the current weights.
+fn particle_kernel(core: &ParticleCore, m: &Moments, h: f64) -> RbpfKernel {
     let d = if core.pcfg.rbpf.gyro_bias { 6 } else { 3 };
     let mut cov = [[0.0f32; KMAX]; KMAX];
     for (a, row) in cov.iter_mut().enumerate().take(d) {
@@ -395,12 +397,12 @@ fn particle_kernel(core: &ParticleCore, h: f64) -> RbpfKernel {
 }
 
 /// Resample (particles and covariances) on `stages` and, with a positive
-/// bandwidth, move the attitudes there by the kernel built (on the host)
-/// from the moments before resampling.
+/// bandwidth, move the attitudes there by the kernel built on the host
+/// from the moments before resampling (reduced by `stages`).
 fn resample_and_move(core: &mut ParticleCore, h: f64, stages: &mut dyn RbpfStages) -> Result<()> {
     let kernel = if h > 0.0 {
-        stages.state_to_host(core)?;
-        Some(particle_kernel(core, h))
+        let m = stages.moments(core)?;
+        Some(particle_kernel(core, &m, h))
     } else {
         None
     };

@@ -16,6 +16,7 @@
 //! before the host reads or writes it.
 
 use super::core::ParticleCore;
+use crate::backend::cpu::estimate::Moments;
 use crate::backend::cpu::rbpf_kernel::{rbpf_kernel, RbpfKernel};
 use crate::backend::cpu::rbpf_update::{rbpf_min_nis, rbpf_update, RbpfObs};
 use crate::backend::cpu::weight::{weight, WeightInput};
@@ -56,6 +57,11 @@ pub trait RbpfStages {
     /// Moves the particles' attitudes (and gyro biases) by the Liu-West
     /// kernel `k` with the step value `step` ([`rbpf_kernel`]).
     fn kernel_move(&mut self, core: &mut ParticleCore, k: &RbpfKernel, step: u32) -> Result<()>;
+
+    /// The population's weighted moments under `core.w` in the error
+    /// space, reduced where the population lives
+    /// ([`ParticleCore::error_moments`]); `core.p` need not be current.
+    fn moments(&mut self, core: &mut ParticleCore) -> Result<Moments>;
 }
 
 /// The CPU engine: every stage on the host's stores, by the twins in
@@ -103,5 +109,9 @@ impl RbpfStages for HostStages {
     fn kernel_move(&mut self, core: &mut ParticleCore, k: &RbpfKernel, step: u32) -> Result<()> {
         rbpf_kernel(&mut core.p, k, &core.key, step);
         Ok(())
+    }
+
+    fn moments(&mut self, core: &mut ParticleCore) -> Result<Moments> {
+        Ok(core.error_moments())
     }
 }

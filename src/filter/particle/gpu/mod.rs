@@ -1,7 +1,7 @@
 //! The particle filters on the GPU: [`GpuParticleBatch`] (`B` filters x `N`
 //! particles, state on the device) and [`GpuParticleFilter`], one filter of
 //! it behind the [`crate::filter::Filter`] trait, and [`GpuRbpfFilter`], the
-//! Rao-Blackwellised filter with its prediction on the device.
+//! Rao-Blackwellised filter with its population on the device.
 
 pub mod auxiliary;
 pub mod batch;
@@ -15,6 +15,7 @@ pub mod rbpf_stages;
 pub mod readback;
 pub mod regularize;
 pub mod snapshot;
+pub mod transfer;
 
 pub use batch::{DebugState, DeviceCounters, GpuParticleBatch};
 pub use filter::GpuParticleFilter;

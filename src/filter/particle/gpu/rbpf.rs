@@ -13,24 +13,26 @@
 //! over the device's per-particle stages ([`DeviceStages`]: the gate's dry
 //! run and the Kalman updates by `rbpf_update.wgsl`, the compass
 //! likelihood by `weight.wgsl`, both stores' gather by the host's
-//! ancestors, the Liu-West move by `rbpf_kernel.wgsl`, the estimate's mean
-//! covariance by `reduce.wgsl`), so the covariances stay on the device and
-//! the host sees N-word vectors (log-weights, NIS, likelihoods, ancestors)
-//! and, for the Liu-West kernel's constants and for the estimates, the
-//! 16-word particle state ([`DeviceStages`]'s module docs say what moves
-//! when).
+//! ancestors, the Liu-West move by `rbpf_kernel.wgsl`, the population's
+//! error-space moments (the Liu-West kernel's constants, the estimate) by
+//! `error_moments.wgsl` and `reduce.wgsl`, the estimate's mean covariance
+//! by `reduce.wgsl`), so the population stays on the device and the host
+//! sees N-word vectors (log-weights, weights, NIS, likelihoods, ancestors)
+//! and the moments' 141 words ([`DeviceStages`]'s module docs say what
+//! moves when).
 //!
 //! Same Philox streams and step counters as the CPU filter (the host's
 //! [`ParticleCore`] numbers the IMU steps, the kernels draw them), and the
 //! kernels do the CPU's f32 operations in its order, so the two filters
 //! agree to the bit on a driver that fuses no multiply-add (lavapipe;
-//! `tests/gpu_rbpf_kernels.rs`, `tests/gpu_rbpf_mission.rs`).
+//! `tests/gpu_rbpf_kernels.rs`, `tests/gpu_error_moments.rs`,
+//! `tests/gpu_rbpf_mission.rs`).
 //!
 //! Not yet on the device: the resampling's ancestors (drawn on the host
-//! from the N weights), the moments behind the Liu-West kernel's constants
-//! and the estimate (over the 16-word state read back), the compass's
-//! tempering exponents (over the N likelihoods read back), the pseudo-range
-//! update (on the host); B > 1 batches.
+//! from the N weights), the compass's tempering exponents (over the N
+//! likelihoods read back), the pseudo-range update (on the host), the GPS
+//! glitch test's position moments (the state read back on a rejected fix);
+//! B > 1 batches.
 
 use std::sync::Mutex;
 
@@ -89,14 +91,18 @@ impl Inner {
         self.dev.shift_reference(&moves)
     }
 
-    /// The estimate: the population's moments from the host's store (read
-    /// back when the device's is newer), the mean Kalman covariance reduced
-    /// on the device.
+    /// The estimate: the population's moments and the mean Kalman
+    /// covariance, both reduced on the device.
     fn estimate(&mut self) -> Result<Estimate> {
         self.flush()?;
         let Inner { cpu, dev } = self;
-        let mean_p = dev.estimate_reads(cpu.core_mut())?;
-        Ok(cpu.estimate_with(&mean_p))
+        if !cpu.pending_shifts().is_empty() {
+            // the move is then decided on the host's store (rare: two
+            // estimates with no call between)
+            crate::filter::particle::rbpf_stages::RbpfStages::state_to_host(dev, cpu.core_mut())?;
+        }
+        let (m, mean_p) = dev.estimate_reads(cpu.core_mut())?;
+        Ok(cpu.estimate_from(m, &mean_p))
     }
 
     /// The population and covariances current on the host (the snapshot's

@@ -13,14 +13,20 @@
 //! - the particle state (16 words: attitude, gyro bias, Kalman means) is
 //!   changed on the device by those stages, the reference moves
 //!   (`shift_positions`) and the Liu-West move (`rbpf_kernel.wgsl`), and
-//!   read by the compass likelihood (`weight.wgsl`); it comes to the host
-//!   (16 words a particle) when the host needs its moments (the Liu-West
-//!   kernel's constants, the estimate, the GPS glitch test) or edits it (a
-//!   reset), and an edit goes back before the next device stage;
+//!   read there by the compass likelihood (`weight.wgsl`) and by the
+//!   error-space moments (`gpu::error_moments`, twin of
+//!   `cpu::error_moments`: the Liu-West kernel's constants and the
+//!   estimate take its 141 words, and the estimate's reference move its
+//!   mean position); it comes to the host (16 words a particle) only when
+//!   the host reads it otherwise (the GPS glitch test on a rejected fix,
+//!   an estimate's reference move with an earlier one pending, a
+//!   snapshot) or edits it (a reset), and an edit goes back before the
+//!   next device stage;
 //! - the log-weights, weights and ancestors (N words each) are the host's:
 //!   an update reads back the N NIS values and N log-likelihoods (one round
 //!   trip), the compass the N log-likelihoods, a resampling uploads the N
-//!   ancestors, an estimate the N weights.
+//!   ancestors, the moments (at an estimate, before a Liu-West move) the N
+//!   weights.
 //!
 //! So the update logic (gate decision, tempering exponents, normalisation,
 //! resampling decision and ancestors, Liu-West kernel constants) is the
@@ -29,13 +35,14 @@
 //! multiply-add (lavapipe) the GPU filter gives the CPU filter's bits.
 //! Before this engine every measurement moved the whole population both
 //! ways (61 N words each way); [`Traffic`] counts what moves now (about
-//! 9 N words a measurement on the quick mission, `tests/gpu_rbpf_mission.rs`).
+//! 2.6 N words a measurement on the quick mission, `tests/gpu_rbpf_mission.rs`).
 //!
 //! Pseudo-range epochs (linearised per particle at its Kalman mean, not a
 //! kernel yet) run on the host: the population comes back, the host's
 //! stages update it, and it goes back before the next device stage.
 
-use crate::backend::cpu::estimate::tree_reduce;
+use crate::backend::cpu::error_moments::assemble;
+use crate::backend::cpu::estimate::{argmax, tree_reduce, Moments};
 use crate::backend::cpu::kf::NSYM;
 use crate::backend::cpu::kf_store::weighted_mean_from;
 use crate::backend::cpu::propagate::ImuStep;
@@ -43,6 +50,7 @@ use crate::backend::cpu::rbpf_kernel::RbpfKernel;
 use crate::backend::cpu::rbpf_update::RbpfObs;
 use crate::backend::cpu::weight::WeightInput;
 use crate::backend::gpu::context::{GpuBuffer, GpuContext};
+use crate::backend::gpu::error_moments::ErrorMoments;
 use crate::backend::gpu::kernels::{KernelId, Kernels, Step};
 use crate::backend::gpu::layout::{Dims, KernelParams, SegmentKeys};
 use crate::backend::gpu::rbpf::{
@@ -53,48 +61,12 @@ use crate::backend::gpu::resample::Gather;
 use crate::backend::gpu::weight::Weight;
 use crate::filter::particle::core::ParticleCore;
 use crate::filter::particle::rbpf_stages::{no_covariances, HostStages, RbpfStages};
+use crate::particles::state::IQ;
 use crate::{Error, Result};
 
 use super::batch::IMU_CAPACITY;
-
-/// Words (f32 or u32) moved between host and device by a [`DeviceStages`],
-/// and the round trips it waited for.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Traffic {
-    /// Words uploaded (host to device).
-    pub words_up: u64,
-    /// Words read back (device to host).
-    pub words_down: u64,
-    /// Read-backs (each one submission and one wait).
-    pub round_trips: u64,
-}
-
-impl Traffic {
-    /// Uploads `data` into `buf` from word 0 (no wait), counted.
-    fn write<T: bytemuck::Pod>(
-        &mut self,
-        ctx: &GpuContext,
-        buf: &GpuBuffer,
-        data: &[T],
-    ) -> Result<()> {
-        self.words_up += (std::mem::size_of_val(data) / 4) as u64;
-        ctx.write(buf, 0, data)
-    }
-
-    /// Submits `rec` and reads `words` words of `buf` back (one round
-    /// trip), counted.
-    fn read<T: bytemuck::Pod>(
-        &mut self,
-        ctx: &GpuContext,
-        rec: crate::backend::gpu::context::Recorder,
-        buf: &GpuBuffer,
-        words: usize,
-    ) -> Result<Vec<T>> {
-        self.words_down += words as u64;
-        self.round_trips += 1;
-        ctx.submit_and_read(rec, buf, 0, words as u64)
-    }
-}
+use super::transfer::Mirror;
+pub use super::transfer::Traffic;
 
 /// A Kalman update the device applied with the gate's dry run, before the
 /// gate decided (see [`DeviceStages`]'s `min_nis`): the measurement's rows
@@ -104,30 +76,6 @@ impl Traffic {
 struct Speculation {
     rows: RbpfRows,
     loglik: Vec<f32>,
-}
-
-/// Where the freshest copy of one store is (see the module docs).
-#[derive(Debug, Clone, Copy)]
-struct Mirror {
-    /// The host's copy equals the device's or is newer.
-    host_current: bool,
-    /// The host's copy is newer than the device's.
-    host_newer: bool,
-}
-
-impl Mirror {
-    /// The host's copy is the filter's (at construction and after a
-    /// restore): the device gets it before its first stage.
-    const HOST: Mirror = Mirror {
-        host_current: true,
-        host_newer: true,
-    };
-
-    /// A device stage changed the store.
-    fn device_wrote(&mut self) {
-        self.host_current = false;
-        self.host_newer = false;
-    }
 }
 
 /// The Rao-Blackwellised filter's stages on the device (see the module
@@ -148,9 +96,12 @@ pub struct DeviceStages {
     weights: GpuBuffer,
     wsum: Reduction,
     kf_means: WeightedMeans,
+    /// The population's error-space moments under `weights`.
+    moments: ErrorMoments,
     /// Read-back staging on the device: the gate's NIS and likelihoods
-    /// (2 N), or the estimate's mean covariance, weight sum and state
-    /// (46 + 16 N).
+    /// (2 N), or the moments' words (weight sum, reference quaternion,
+    /// means, error covariance; with an estimate the Kalman covariances'
+    /// mean: 5 + 16 + 120 + 45).
     out: GpuBuffer,
     state_spare: GpuBuffer,
     speculation: Option<Speculation>,
@@ -195,9 +146,20 @@ impl DeviceStages {
             1,
             NSYM as u32,
         )?;
+        let moments = ErrorMoments::new(
+            ctx,
+            k,
+            &weights,
+            wsum.result_or(&weights),
+            &state,
+            n,
+            1,
+            RBPF_COMPONENTS,
+        )?;
+        let (m, pairs) = moments.words();
         let out = ctx.storage(
             "rbpf read-back",
-            (NSYM as u64 + 1) + words * u64::from(RBPF_COMPONENTS),
+            (2 * words).max(u64::from(5 + m + pairs) + NSYM as u64),
         )?;
         let state_spare = ctx.storage(
             "rbpf state (before the update)",
@@ -238,6 +200,7 @@ impl DeviceStages {
             weights,
             wsum,
             kf_means,
+            moments,
             out,
             state_spare,
             speculation: None,
@@ -357,46 +320,86 @@ impl DeviceStages {
         Ok(())
     }
 
-    /// What an estimate needs from the device, in one round trip: the
-    /// weighted mean of the Kalman covariances under `core.w` (packed),
-    /// reduced on the device (`gpu::reduce::WeightedMeans`, twin of
-    /// [`crate::backend::cpu::kf_store::KfStore::weighted_mean`]), and the
-    /// particle store into `core.p` when the device's is newer: the N
-    /// weights up, the 45 means, the weight sum (and the 16 N state words)
-    /// down.
-    pub fn estimate_reads(&mut self, core: &mut ParticleCore) -> Result<[f32; NSYM]> {
+    /// The population's moments (and, for an estimate, the weighted mean
+    /// of the Kalman covariances, twin of
+    /// [`crate::backend::cpu::kf_store::KfStore::weighted_mean`]) reduced
+    /// on the device under `core.w`, in one round trip: the N weights and
+    /// the reference particle's index up; the weight sum, the reference's
+    /// quaternion, the means, the error covariance (and the 45 Kalman
+    /// words) down, `gpu::error_moments::ErrorMoments`, twin of
+    /// [`ParticleCore::error_moments`]. The state stays on the device.
+    fn read_moments(
+        &mut self,
+        core: &mut ParticleCore,
+        kalman: bool,
+    ) -> Result<(Moments, Option<[f32; NSYM]>)> {
         self.push(core)?;
         self.traffic.write(self.ctx, &self.weights, &core.w)?;
+        let best = argmax(&core.w);
+        self.traffic
+            .write(self.ctx, self.moments.reference(), &[best as u32])?;
         let mut rec = self.ctx.recorder();
         self.wsum.record(self.ctx, self.k, &mut rec)?;
-        self.kf_means.record(self.ctx, self.k, &mut rec)?;
-        let head = NSYM + 1;
-        let bytes = 4 * NSYM as u64;
-        self.ctx
-            .copy(&mut rec, self.kf_means.means(), 0, &self.out, 0, bytes)?;
+        self.moments.record(self.ctx, self.k, &mut rec)?;
+        let (m, pairs) = self.moments.words();
+        let (m, pairs) = (m as usize, pairs as usize);
+        // out: [wsum][reference quaternion (4)][means (m)][pairs][Kalman (45)]
         let wsum = self.wsum.result_or(&self.weights);
-        self.ctx.copy(&mut rec, wsum, 0, &self.out, bytes, 4)?;
-        let pull = !self.state_at.host_current;
-        let mut words = head;
-        if pull {
-            let state_bytes = self.state.bytes();
+        self.ctx.copy(&mut rec, wsum, 0, &self.out, 0, 4)?;
+        let n = self.n as u64;
+        for k in 0..4u64 {
+            let at = 4 * ((IQ as u64 + k) * n + best as u64);
+            self.ctx
+                .copy(&mut rec, &self.state, at, &self.out, 4 * (1 + k), 4)?;
+        }
+        let means_at = 5usize;
+        let cov_at = means_at + m;
+        let kf_at = cov_at + pairs;
+        self.ctx.copy(
+            &mut rec,
+            self.moments.means(),
+            0,
+            &self.out,
+            4 * means_at as u64,
+            4 * m as u64,
+        )?;
+        self.ctx.copy(
+            &mut rec,
+            self.moments.cov(),
+            0,
+            &self.out,
+            4 * cov_at as u64,
+            4 * pairs as u64,
+        )?;
+        let mut words = kf_at;
+        if kalman {
+            self.kf_means.record(self.ctx, self.k, &mut rec)?;
+            let bytes = 4 * NSYM as u64;
             self.ctx.copy(
                 &mut rec,
-                &self.state,
+                self.kf_means.means(),
                 0,
                 &self.out,
-                4 * head as u64,
-                state_bytes,
+                4 * kf_at as u64,
+                bytes,
             )?;
-            words += self.len() * RBPF_COMPONENTS as usize;
+            words += NSYM;
         }
         let out: Vec<f32> = self.traffic.read(self.ctx, rec, &self.out, words)?;
-        if pull {
-            self.state_read_back(core, &out[head..]);
-        }
-        Ok(weighted_mean_from(&out[NSYM..head], || {
-            out[..NSYM].to_vec()
-        }))
+        let q_ref = [out[1], out[2], out[3], out[4]];
+        let moments = assemble(out[0], &out[means_at..cov_at], &out[cov_at..kf_at], q_ref);
+        let kalman_mean =
+            kalman.then(|| weighted_mean_from(&out[..1], || out[kf_at..kf_at + NSYM].to_vec()));
+        Ok((moments, kalman_mean))
+    }
+
+    /// What an estimate needs from the device, in one round trip: the
+    /// population's moments and the weighted mean of the Kalman
+    /// covariances (packed), both under `core.w` (see `read_moments`).
+    pub fn estimate_reads(&mut self, core: &mut ParticleCore) -> Result<(Moments, [f32; NSYM])> {
+        let (m, kalman) = self.read_moments(core, true)?;
+        let kalman = kalman.ok_or_else(|| no_covariances("estimate"))?;
+        Ok((m, kalman))
     }
 
     /// Undoes a Kalman update applied ahead of a gate that then did not
@@ -566,6 +569,12 @@ impl RbpfStages for DeviceStages {
         self.state_at.device_wrote();
         self.cov_at.device_wrote();
         Ok(())
+    }
+
+    /// Reduced on the device, see `read_moments` (N + 1 words up, 5 +
+    /// nx + pairs down).
+    fn moments(&mut self, core: &mut ParticleCore) -> Result<Moments> {
+        Ok(self.read_moments(core, false)?.0)
     }
 
     /// The kernel's constants up (48 words), the move on the device.
