@@ -1,4 +1,5 @@
-//! `shaders/rbpf_propagate.wgsl`, `shaders/rbpf_update.wgsl` and
+//! `shaders/rbpf_propagate.wgsl`, `shaders/rbpf_update.wgsl` (rows and
+//! pseudo-range epochs) and
 //! `shaders/rbpf_kernel.wgsl` against their CPU twins
 //! `backend::cpu::rbpf_propagate::rbpf_propagate`,
 //! `backend::cpu::rbpf_update::{rbpf_update, rbpf_update_particle}` and
@@ -26,11 +27,14 @@ use auvnav::backend::cpu::kf_store::KfStore;
 use auvnav::backend::cpu::propagate::ImuStep;
 use auvnav::backend::cpu::rbpf_kernel::{rbpf_kernel, RbpfKernel, KMAX};
 use auvnav::backend::cpu::rbpf_propagate::{rbpf_propagate, RbpfPropagateParams};
-use auvnav::backend::cpu::rbpf_update::{rbpf_update, rbpf_update_particle, RbpfObs};
+use auvnav::backend::cpu::rbpf_update::{
+    helmert, rbpf_update, rbpf_update_particle, PseudorangeRows, RbpfObs,
+};
 use auvnav::backend::cpu::store::Particles;
 use auvnav::backend::cpu::RngKey;
 use auvnav::backend::gpu::{gpu_or_skip, GpuOps};
 use auvnav::particles::state::{StateModel, IBA, IBG, IP, IQ, IV};
+use auvnav::sensors::gps::PseudorangeLinearisation;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -274,11 +278,53 @@ fn measurements(f: usize) -> Vec<RbpfObs> {
         RbpfObs::Rows(beams),
         RbpfObs::Rows(fix),
         RbpfObs::Rows(depth),
+        pseudoranges(f, 7),
     ]
 }
 
+/// Filter `f`'s pseudo-range epoch of `n` satellites about `p_ref` (the
+/// origin): satellites 20,000 km out in different directions, the receiver
+/// at a few metres' offset, ranges with a 30 m clock bias (which the
+/// Helmert contrasts remove), variance 4 m^2; the rows as the filter
+/// builds them (`rbpf::observation`).
+fn pseudoranges(f: usize, n: usize) -> RbpfObs {
+    use nalgebra::Vector3;
+    let truth = Vector3::new(1.0, -2.0 + f as f64, 0.5);
+    let sats: Vec<PseudorangeLinearisation<f32>> = (0..n)
+        .map(|s| {
+            let az = s as f64 * 0.9 + 0.2 * f as f64;
+            let el = 0.3 + 0.1 * s as f64;
+            let dir = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), -el.sin());
+            let sat = dir * 2.0e7;
+            let pr = (truth - sat).norm() + 30.0 + 0.5 * (s as f64 - 3.0);
+            PseudorangeLinearisation::new(pr, &Vector3::zeros(), &sat).to_f32()
+        })
+        .collect();
+    let u = helmert(n);
+    let rows = u
+        .iter()
+        .map(|uk| {
+            [0, 1, 2].map(|j| {
+                uk.iter()
+                    .zip(&sats)
+                    .map(|(c, s)| c * f64::from(s.los_unit[j]))
+                    .sum::<f64>() as f32
+            })
+        })
+        .collect();
+    RbpfObs::Pseudoranges(PseudorangeRows {
+        sats,
+        helmert: u
+            .iter()
+            .map(|r| r.iter().map(|&x| x as f32).collect())
+            .collect(),
+        rows,
+        var: 4.0,
+    })
+}
+
 #[test]
-fn rbpf_update_matches_the_cpu_for_dvl_fix_and_depth() {
+fn rbpf_update_matches_the_cpu_for_dvl_fix_depth_and_pseudoranges() {
     if gpu_or_skip().is_none() {
         return;
     }
@@ -287,7 +333,7 @@ fn rbpf_update_matches_the_cpu_for_dvl_fix_and_depth() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let logw0: Vec<f32> = (0..B * N).map(|_| rng.random_range(-6.0..-4.0)).collect();
     let per: Vec<Vec<RbpfObs>> = (0..B).map(measurements).collect();
-    for (m, name) in ["dvl", "fix", "depth"].iter().enumerate() {
+    for (m, name) in ["dvl", "fix", "depth", "pseudoranges"].iter().enumerate() {
         let obs: Vec<RbpfObs> = per.iter().map(|v| v[m].clone()).collect();
         let mut cpu_logw = logw0.clone();
         let mut cpu_nis = Vec::with_capacity(B * N);

@@ -233,7 +233,21 @@ fn gpu_rbpf_snapshots_restore_byte_identically() {
 fn drive(f: &mut dyn Filter, samples: &[SensorSample], t_end: f64) -> (Vec<Estimate>, u64) {
     use auvnav::filter::api::Measurement;
     let (mut out, mut updates, mut imu, mut t) = (Vec::new(), 0u64, 0u64, f.time());
-    for s in samples.iter().take_while(|s| s.t() <= t_end) {
+    let mut epoch: Vec<auvnav::log::GpsRow> = Vec::new();
+    let upto: Vec<&SensorSample> = samples.iter().take_while(|s| s.t() <= t_end).collect();
+    for (i, s) in upto.iter().enumerate() {
+        if let SensorSample::Gps(r) = s {
+            // one update per epoch: the satellites' rows at one time
+            epoch.push(*r);
+            let next_same = matches!(upto.get(i + 1), Some(SensorSample::Gps(q)) if q.t == r.t);
+            if !next_same {
+                f.update(&Measurement::Pseudoranges(&epoch))
+                    .expect("update");
+                updates += 1;
+                epoch.clear();
+            }
+            continue;
+        }
         let m = match s {
             SensorSample::Imu(r) => {
                 f.predict(r, r.t - t).expect("predict");
@@ -248,7 +262,7 @@ fn drive(f: &mut dyn Filter, samples: &[SensorSample], t_end: f64) -> (Vec<Estim
             SensorSample::Dvl(r) => Measurement::Dvl(r),
             SensorSample::GpsFix(r) => Measurement::GpsFix(r),
             SensorSample::Depth(r) => Measurement::Depth(r),
-            SensorSample::Gps(_) => continue,
+            SensorSample::Gps(_) => unreachable!("epochs are taken above"),
         };
         f.update(&m).expect("update");
         updates += 1;
@@ -277,19 +291,62 @@ fn gpu_rbpf_keeps_its_population_on_the_device() {
     if gpu_or_skip().is_none() {
         return;
     }
-    const N: usize = 256;
     let log = mission(false, 1);
-    let fcfg = FilterConfig::default();
-    let init = init_from_truth(&log, &fcfg);
+    let tr = traffic_within_budget("fixes", &log, &FilterConfig::default(), samples);
+    assert_eq!(tr.resets, 0, "the clean log has no resets");
+}
+
+/// [`gpu_rbpf_keeps_its_population_on_the_device`] with `gps_mode =
+/// pseudorange`: every epoch updates the population on the device
+/// (`rbpf_update_pseudoranges`, linearised per particle in the kernel)
+/// instead of bringing it back (61 N words each way an epoch before).
+#[test]
+fn gpu_rbpf_updates_pseudoranges_on_the_device() {
+    if gpu_or_skip().is_none() {
+        return;
+    }
+    let log = mission(false, 1);
+    let mut fcfg = FilterConfig::default();
+    fcfg.sensors.gps_mode = auvnav::filter::api::GpsMode::Pseudorange;
+    let tr = traffic_within_budget(
+        "pseudo-ranges",
+        &log,
+        &fcfg,
+        particle_util::samples_with_pseudoranges,
+    );
+    assert!(tr.epochs > 200, "{} pseudo-range epochs", tr.epochs);
+}
+
+/// What [`traffic_within_budget`] counted.
+struct Counted {
+    resets: u64,
+    epochs: u64,
+}
+
+/// The CPU and GPU RBPF (N = 256, seed 3) over the first 60 s of `log`
+/// fed by `feed` with `fcfg`: the same decisions, every estimate within
+/// 1e-3 m (the same bits on lavapipe), and the words moved within the
+/// design's budget (see [`gpu_rbpf_keeps_its_population_on_the_device`];
+/// a reset adds the population both ways, a GPS rejection the 16 N state
+/// words down) and under a thirtieth of the 122 N a measurement of the
+/// filter that read the population back at every measurement.
+fn traffic_within_budget(
+    label: &str,
+    log: &MissionLog,
+    fcfg: &FilterConfig,
+    feed: fn(&MissionLog, f64) -> Vec<SensorSample>,
+) -> Counted {
+    const N: usize = 256;
+    let init = init_from_truth(log, fcfg);
     let pcfg = ParticleConfig {
         particles: N,
-        ..ParticleConfig::default()
+        ..fcfg.particle
     };
-    let all = samples(&log, init.t);
+    let all = feed(log, init.t);
     let t_end = init.t + 60.0;
-    let mut cpu_f = ParticleFilter::new(ParticleKind::Rbpf, &pcfg, &fcfg, &init, &log.meta, 3)
+    let mut cpu_f = ParticleFilter::new(ParticleKind::Rbpf, &pcfg, fcfg, &init, &log.meta, 3)
         .expect("cpu rbpf");
-    let mut gpu_f = GpuRbpfFilter::new(&pcfg, &fcfg, &init, &log.meta, 3).expect("gpu rbpf");
+    let mut gpu_f = GpuRbpfFilter::new(&pcfg, fcfg, &init, &log.meta, 3).expect("gpu rbpf");
     let (cpu, updates) = drive(&mut cpu_f, &all, t_end);
     let (gpu, _) = drive(&mut gpu_f, &all, t_end);
     assert_eq!(cpu.len(), gpu.len());
@@ -303,42 +360,61 @@ fn gpu_rbpf_keeps_its_population_on_the_device() {
     assert_eq!(
         ps,
         Filter::particle_stats(&cpu_f).expect("stats"),
-        "the filters took different decisions"
+        "{label}: the filters took different decisions"
     );
+    let st = Filter::stats(&gpu_f);
+    assert_eq!(
+        st.sensors,
+        Filter::stats(&cpu_f).sensors,
+        "{label}: outcomes"
+    );
+    let gps_rejected =
+        st.counts(SensorKind::GpsFix).rejected + st.counts(SensorKind::Pseudorange).rejected;
+    let epochs = st.counts(SensorKind::Pseudorange).accepted;
     let tr = gpu_f.traffic();
     let n = N as u64;
     let (e, r) = (cpu.len() as u64, ps.resamples);
-    // every update's worst case is the compass's with all its stages
     let moments = 5 + 16 + 120;
-    let budget_down = updates * 2 * n + ps.progressive * n + r * moments + e * (moments + 45);
-    let budget_up = r * (2 * n + 1 + 48) + e * (n + 1 + 3) + 61 * n;
+    let budget_down = updates * 2 * n
+        + ps.progressive * n
+        + r * moments
+        + e * (moments + 45)
+        + st.resets * 61 * n
+        + gps_rejected * 16 * n;
+    let budget_up = r * (2 * n + 1 + 48) + e * (n + 1 + 3) + (1 + st.resets) * 61 * n;
     let before = updates * 122 * n;
     eprintln!(
-        "rbpf@gpu, 60 s, N = {N}: {updates} updates, {r} resamplings, {e} estimates; \
-         {identical} of {} estimates identical, max |dp| {dp:.2e} m; words up {} down {} \
-         ({:.1} N a measurement, against 122 N), round trips {}",
+        "rbpf@gpu with {label}, 60 s, N = {N}: {updates} updates ({epochs} pseudo-range \
+         epochs), {r} resamplings, {e} estimates, {} resets; {identical} of {} estimates \
+         identical, max |dp| {dp:.2e} m; words up {} down {} ({:.1} N a measurement, against \
+         122 N), round trips {}",
+        st.resets,
         cpu.len(),
         tr.words_up,
         tr.words_down,
         (tr.words_up + tr.words_down) as f64 / (updates * n) as f64,
         tr.round_trips
     );
-    assert!(dp <= 1e-3, "position differs by {dp:e} m");
+    assert!(dp <= 1e-3, "{label}: position differs by {dp:e} m");
     assert!(
         tr.words_down <= budget_down,
-        "{} words down > {budget_down}",
+        "{label}: {} words down > {budget_down}",
         tr.words_down
     );
     assert!(
         tr.words_up <= budget_up,
-        "{} words up > {budget_up}",
+        "{label}: {} words up > {budget_up}",
         tr.words_up
     );
     assert!(
         30 * (tr.words_up + tr.words_down) <= before,
-        "{} words moved, not a thirtieth of {before}",
+        "{label}: {} words moved, not a thirtieth of {before}",
         tr.words_up + tr.words_down
     );
+    Counted {
+        resets: st.resets,
+        epochs,
+    }
 }
 
 /// CPU and GPU RBPF (N = 128, seed 9) over `log` up to `t_end` through the
@@ -427,8 +503,8 @@ fn gpu_rbpf_rejections_and_resets_match_the_cpu() {
     assert!(dp <= 1e-3, "position differs by {dp:e} m");
 }
 
-/// Pseudo-range epochs (linearised per particle: on the host, the
-/// device's population brought back and sent again): the first 60 s of the
+/// Pseudo-range epochs (linearised per particle, in the kernel) through
+/// the Navigator: the first 60 s of the
 /// quick mission with `gps_mode = pseudorange`, CPU against GPU, within
 /// 1e-3 m (the same bits on lavapipe) and the same outcome counts.
 #[test]

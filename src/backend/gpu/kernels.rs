@@ -104,6 +104,8 @@ pub enum KernelId {
     RbpfPropagate,
     /// `rbpf_update.wgsl::rbpf_update`.
     RbpfUpdate,
+    /// `rbpf_update.wgsl::rbpf_update_pseudoranges`.
+    RbpfUpdatePseudoranges,
     /// `rbpf_kernel.wgsl::rbpf_kernel`.
     RbpfKernel,
     /// `auxiliary.wgsl::look_ahead`.
@@ -126,7 +128,7 @@ use Access::{Read as R, ReadWrite as W, Uniform as U};
 
 impl KernelId {
     /// Every kernel, in [`Kernels`] order.
-    pub const ALL: [KernelId; 53] = [
+    pub const ALL: [KernelId; 54] = [
         KernelId::PhiloxWords,
         KernelId::PhiloxNormals,
         KernelId::Propagate,
@@ -172,6 +174,7 @@ impl KernelId {
         KernelId::ResidualDraw,
         KernelId::RbpfPropagate,
         KernelId::RbpfUpdate,
+        KernelId::RbpfUpdatePseudoranges,
         KernelId::RbpfKernel,
         KernelId::LookAhead,
         KernelId::FirstStageDecide,
@@ -269,6 +272,11 @@ impl KernelId {
                 "rbpf_update",
                 "rbpf_update",
                 &[(1, R), (2, W), (3, W), (4, W), (5, W)],
+            ),
+            KernelId::RbpfUpdatePseudoranges => (
+                "rbpf_update",
+                "rbpf_update_pseudoranges",
+                &[(2, W), (3, W), (4, W), (5, W), (6, R)],
             ),
             KernelId::RbpfKernel => ("rbpf_kernel", "rbpf_kernel", &[(1, R), (2, W)]),
             KernelId::LookAhead => ("auxiliary", "look_ahead", &[(2, R), (3, R), (4, W)]),

@@ -10,6 +10,7 @@ pub mod layout;
 pub mod oneshot;
 pub mod propagate;
 pub mod rbpf;
+pub mod rbpf_measurement;
 pub mod reduce;
 pub mod resample;
 pub mod residual;

@@ -13,7 +13,10 @@ use super::kernels::{KernelId, Kernels, Step};
 use super::layout::{Dims, ImuStep, KernelParams, SegmentKeys};
 use super::oneshot::GpuOps;
 use super::propagate::ImuBatch;
-use crate::backend::cpu::kf::{LP, LV, NSYM};
+pub use super::rbpf_measurement::{
+    RbpfMeasurement, RbpfPseudoranges, RbpfRows, MAX_ROWS, MAX_SATS,
+};
+use crate::backend::cpu::kf::NSYM;
 use crate::backend::cpu::rbpf_kernel::{RbpfKernel, KMAX};
 use crate::backend::cpu::rbpf_update::RbpfObs;
 use crate::{Error, Result};
@@ -21,67 +24,6 @@ use crate::{Error, Result};
 /// State components of the Rao-Blackwellised filter's particles (the
 /// 16-state store).
 pub const RBPF_COMPONENTS: u32 = 16;
-/// Most scalar rows in one measurement the kernel takes (the DVL's four).
-pub const MAX_ROWS: usize = 4;
-
-/// One filter's measurement of the linear part as `rbpf_update.wgsl`
-/// reads it (`RbpfRows`, 112 bytes): `n_rows` scalar rows, row `r` over the
-/// 3-block at `off[r]` ([`LV`] or [`LP`]), `rows[r] = [h (3), z]`, noise
-/// variance `r[r]` (units of `z` squared).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct RbpfRows {
-    /// Rows used.
-    pub n_rows: u32,
-    /// Padding.
-    pub pad: [u32; 3],
-    /// Block offset of each row.
-    pub off: [u32; 4],
-    /// `[h_x, h_y, h_z, z]` of each row.
-    pub rows: [[f32; 4]; 4],
-    /// Noise variance of each row.
-    pub r: [f32; 4],
-}
-
-impl RbpfRows {
-    /// The rows of `obs`; an error for pseudo-ranges (linearised per
-    /// particle, not on the GPU yet) or more than [`MAX_ROWS`] rows.
-    pub fn from_obs(obs: &RbpfObs) -> Result<RbpfRows> {
-        let rows =
-            match obs {
-                RbpfObs::Rows(r) => r,
-                RbpfObs::Pseudoranges(_) => return Err(Error::param(
-                    "gps_mode",
-                    "the Rao-Blackwellised filter's pseudo-range update is not on the GPU yet; \
-                     use gps_mode = \"fix\" or --backend cpu",
-                )),
-            };
-        if rows.len() > MAX_ROWS {
-            return Err(Error::param(
-                "measurement",
-                format!(
-                    "{} rows; the GPU kernel takes at most {MAX_ROWS}",
-                    rows.len()
-                ),
-            ));
-        }
-        let mut out = RbpfRows::zeroed();
-        out.n_rows = rows.len() as u32;
-        for (k, o) in rows.iter().enumerate() {
-            if o.off != LV && o.off != LP {
-                return Err(Error::param(
-                    "measurement",
-                    format!("row over block {}; need {LV} or {LP}", o.off),
-                ));
-            }
-            out.off[k] = o.off as u32;
-            out.rows[k] = [o.h[0], o.h[1], o.h[2], o.z];
-            out.r[k] = o.r;
-        }
-        Ok(out)
-    }
-}
-
 /// A planned `rbpf_propagate` of `state` and `cov` (see the module docs).
 #[derive(Debug)]
 pub struct RbpfPropagate {
@@ -142,14 +84,19 @@ impl RbpfPropagate {
 }
 
 /// A planned `rbpf_update` of `state`, `cov` and `logw` (see the module
-/// docs), and its dry run into `nis`.
+/// docs), and its dry run into `nis`, for scalar rows (`rbpf_update`) or a
+/// pseudo-range epoch (`rbpf_update_pseudoranges`), whichever was set last.
 #[derive(Debug)]
 pub struct RbpfUpdate {
     apply: Step,
     dry: Step,
+    apply_pr: Step,
+    dry_pr: Step,
     obs: GpuBuffer,
+    prs: GpuBuffer,
     nis: GpuBuffer,
     filters: u32,
+    pseudoranges: bool,
 }
 
 impl RbpfUpdate {
@@ -164,6 +111,10 @@ impl RbpfUpdate {
         filters: u32,
     ) -> Result<RbpfUpdate> {
         let obs = ctx.storage_from("rbpf rows", &vec![RbpfRows::zeroed(); filters as usize])?;
+        let prs = ctx.storage_from(
+            "rbpf pseudo-ranges",
+            &vec![RbpfPseudoranges::zeroed(); filters as usize],
+        )?;
         let nis = ctx.storage("rbpf nis", u64::from(n) * u64::from(filters))?;
         let params = |mode: u32| -> Result<KernelParams> {
             Ok(KernelParams {
@@ -174,35 +125,79 @@ impl RbpfUpdate {
             })
         };
         let bind = [&obs, state, cov, logw, &nis];
+        let bind_pr = [state, cov, logw, &nis, &prs];
+        let pr = KernelId::RbpfUpdatePseudoranges;
         Ok(RbpfUpdate {
             apply: Step::new(ctx, k, KernelId::RbpfUpdate, params(0)?, &bind)?,
             dry: Step::new(ctx, k, KernelId::RbpfUpdate, params(1)?, &bind)?,
+            apply_pr: Step::new(ctx, k, pr, params(0)?, &bind_pr)?,
+            dry_pr: Step::new(ctx, k, pr, params(1)?, &bind_pr)?,
             obs,
+            prs,
             nis,
             filters,
+            pseudoranges: false,
         })
     }
 
-    /// Uploads the measurement of each filter (one per filter).
-    pub fn set(&self, ctx: &GpuContext, obs: &[RbpfRows]) -> Result<()> {
+    /// Uploads the measurement of each filter (one per filter, all of one
+    /// kind).
+    pub fn set(&mut self, ctx: &GpuContext, obs: &[RbpfMeasurement]) -> Result<()> {
         if obs.len() != self.filters as usize {
             return Err(Error::param(
                 "measurement",
                 format!("{} measurements for {} filters", obs.len(), self.filters),
             ));
         }
-        ctx.write(&self.obs, 0, obs)
+        let rows: Vec<RbpfRows> = obs
+            .iter()
+            .filter_map(|m| match m {
+                RbpfMeasurement::Rows(r) => Some(*r),
+                RbpfMeasurement::Pseudoranges(_) => None,
+            })
+            .collect();
+        let prs: Vec<RbpfPseudoranges> = obs
+            .iter()
+            .filter_map(|m| match m {
+                RbpfMeasurement::Pseudoranges(p) => Some(**p),
+                RbpfMeasurement::Rows(_) => None,
+            })
+            .collect();
+        match (rows.len(), prs.len()) {
+            (_, 0) => {
+                self.pseudoranges = false;
+                ctx.write(&self.obs, 0, &rows)
+            }
+            (0, _) => {
+                self.pseudoranges = true;
+                ctx.write(&self.prs, 0, &prs)
+            }
+            _ => Err(Error::param(
+                "measurement",
+                "rows and pseudo-range epochs in one update of a batch",
+            )),
+        }
     }
 
     /// Records the update (the Kalman updates and the log-weights).
     pub fn record(&self, ctx: &GpuContext, k: &Kernels, rec: &mut Recorder) -> Result<()> {
-        self.apply.record(ctx, k, rec)
+        let step = if self.pseudoranges {
+            &self.apply_pr
+        } else {
+            &self.apply
+        };
+        step.record(ctx, k, rec)
     }
 
     /// Records the dry run: each particle's NIS into [`Self::nis`], nothing
     /// else written.
     pub fn record_dry(&self, ctx: &GpuContext, k: &Kernels, rec: &mut Recorder) -> Result<()> {
-        self.dry.record(ctx, k, rec)
+        let step = if self.pseudoranges {
+            &self.dry_pr
+        } else {
+            &self.dry
+        };
+        step.record(ctx, k, rec)
     }
 
     /// The dry run's per-particle NIS.
@@ -378,7 +373,8 @@ impl GpuOps<'_> {
     }
 
     /// The dry run, then the update of `state`, `cov` and `logw` (segments
-    /// of `n`) by `obs[b]` for filter `b`: shader `rbpf_update`.
+    /// of `n`) by `obs[b]` for filter `b`: shader `rbpf_update` (rows) or
+    /// `rbpf_update_pseudoranges` (epochs; all of one kind).
     pub fn rbpf_update(
         &self,
         state: &[f32],
@@ -398,11 +394,21 @@ impl GpuOps<'_> {
                 ),
             ));
         }
-        let rows: Vec<RbpfRows> = obs.iter().map(RbpfRows::from_obs).collect::<Result<_>>()?;
+        let rows = obs
+            .iter()
+            .map(|o| {
+                RbpfMeasurement::from_obs(o)?.ok_or_else(|| {
+                    Error::param(
+                        "measurement",
+                        format!("a pseudo-range epoch of more than {MAX_SATS} satellites"),
+                    )
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
         let sb = self.ctx.storage_from("state", state)?;
         let cb = self.ctx.storage_from("cov", cov)?;
         let lb = self.ctx.storage_from("log-weights", logw)?;
-        let plan = RbpfUpdate::new(self.ctx, self.k, &sb, &cb, &lb, n, obs.len() as u32)?;
+        let mut plan = RbpfUpdate::new(self.ctx, self.k, &sb, &cb, &lb, n, obs.len() as u32)?;
         plan.set(self.ctx, &rows)?;
         let mut rec = self.ctx.recorder();
         plan.record_dry(self.ctx, self.k, &mut rec)?;
@@ -454,28 +460,5 @@ impl GpuOps<'_> {
         plan.record(self.ctx, self.k, &mut rec)?;
         self.ctx.submit(rec)?;
         self.ctx.read(&sb, 0, state.len() as u64)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::backend::cpu::kf::ScalarObs;
-
-    #[test]
-    fn the_rows_struct_has_the_wgsl_size_and_refuses_what_it_cannot_hold() {
-        assert_eq!(std::mem::size_of::<RbpfRows>(), 112);
-        let row = ScalarObs {
-            off: LP,
-            h: [0.0, 0.0, 1.0],
-            z: 2.5,
-            r: 0.04,
-        };
-        let r = RbpfRows::from_obs(&RbpfObs::Rows(vec![row])).expect("one row");
-        assert_eq!(
-            (r.n_rows, r.off[0], r.rows[0], r.r[0]),
-            (1, 3, [0.0, 0.0, 1.0, 2.5], 0.04)
-        );
-        assert!(RbpfRows::from_obs(&RbpfObs::Rows(vec![row; 5])).is_err());
     }
 }

@@ -30,7 +30,7 @@
 //!
 //! Not yet on the device: the resampling's ancestors (drawn on the host
 //! from the N weights), the compass's tempering exponents (over the N
-//! likelihoods read back), the pseudo-range update (on the host), the GPS
+//! likelihoods read back), the GPS
 //! glitch test's position moments (the state read back on a rejected fix);
 //! B > 1 batches.
 

@@ -37,9 +37,11 @@
 //! ways (61 N words each way); [`Traffic`] counts what moves now (about
 //! 2.6 N words a measurement on the quick mission, `tests/gpu_rbpf_mission.rs`).
 //!
-//! Pseudo-range epochs (linearised per particle at its Kalman mean, not a
-//! kernel yet) run on the host: the population comes back, the host's
-//! stages update it, and it goes back before the next device stage.
+//! Pseudo-range epochs run on the device too (`rbpf_update_pseudoranges`:
+//! each particle linearised at its Kalman mean in the kernel); an epoch of
+//! more satellites than the kernel holds (12) runs on the host: the
+//! population comes back, the host's stages update it, and it goes back
+//! before the next device stage.
 
 use crate::backend::cpu::error_moments::assemble;
 use crate::backend::cpu::estimate::{argmax, tree_reduce, Moments};
@@ -54,7 +56,7 @@ use crate::backend::gpu::error_moments::ErrorMoments;
 use crate::backend::gpu::kernels::{KernelId, Kernels, Step};
 use crate::backend::gpu::layout::{Dims, KernelParams, SegmentKeys};
 use crate::backend::gpu::rbpf::{
-    RbpfKernelMove, RbpfMove, RbpfPropagate, RbpfRows, RbpfUpdate, RBPF_COMPONENTS,
+    RbpfKernelMove, RbpfMeasurement, RbpfMove, RbpfPropagate, RbpfUpdate, RBPF_COMPONENTS,
 };
 use crate::backend::gpu::reduce::{ReduceOp, Reduction, WeightedMeans};
 use crate::backend::gpu::resample::Gather;
@@ -74,7 +76,7 @@ pub use super::transfer::Traffic;
 /// spare buffers.
 #[derive(Debug)]
 struct Speculation {
-    rows: RbpfRows,
+    rows: RbpfMeasurement,
     loglik: Vec<f32>,
 }
 
@@ -460,13 +462,10 @@ impl DeviceStages {
         Ok(())
     }
 
-    /// The device's rows of `obs`, or `None` for pseudo-ranges (on the
-    /// host: see the module docs).
-    fn rows(obs: &RbpfObs) -> Result<Option<RbpfRows>> {
-        match obs {
-            RbpfObs::Pseudoranges(_) => Ok(None),
-            RbpfObs::Rows(_) => RbpfRows::from_obs(obs).map(Some),
-        }
+    /// `obs` in the kernel's form, or `None` for a pseudo-range epoch of
+    /// more satellites than the kernel holds (updated on the host).
+    fn rows(obs: &RbpfObs) -> Result<Option<RbpfMeasurement>> {
+        RbpfMeasurement::from_obs(obs)
     }
 }
 
@@ -483,7 +482,7 @@ impl RbpfStages for DeviceStages {
             return HostStages.min_nis(core, obs);
         };
         self.push(core)?;
-        self.update.set(self.ctx, &[rows])?;
+        self.update.set(self.ctx, std::slice::from_ref(&rows))?;
         let rec = self.record_update(true)?;
         let n = self.len();
         let mut out: Vec<f32> = self.traffic.read(self.ctx, rec, &self.out, 2 * n)?;
@@ -505,7 +504,7 @@ impl RbpfStages for DeviceStages {
             other => {
                 self.speculation = other;
                 self.push(core)?;
-                self.update.set(self.ctx, &[rows])?;
+                self.update.set(self.ctx, std::slice::from_ref(&rows))?;
                 let rec = self.record_update(false)?;
                 let n = self.len();
                 let out: Vec<f32> = self.traffic.read(self.ctx, rec, &self.out, 2 * n)?;
