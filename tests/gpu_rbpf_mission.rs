@@ -297,7 +297,8 @@ fn gpu_rbpf_keeps_its_population_on_the_device() {
 }
 
 /// [`gpu_rbpf_keeps_its_population_on_the_device`] with `gps_mode =
-/// pseudorange`: every epoch updates the population on the device
+/// pseudorange` (the CPU's outcome counts and estimates, the same bits on
+/// lavapipe): every epoch updates the population on the device
 /// (`rbpf_update_pseudoranges`, linearised per particle in the kernel)
 /// instead of bringing it back (61 N words each way an epoch before).
 #[test]
@@ -503,30 +504,3 @@ fn gpu_rbpf_rejections_and_resets_match_the_cpu() {
     assert!(dp <= 1e-3, "position differs by {dp:e} m");
 }
 
-/// Pseudo-range epochs (linearised per particle, in the kernel) through
-/// the Navigator: the first 60 s of the
-/// quick mission with `gps_mode = pseudorange`, CPU against GPU, within
-/// 1e-3 m (the same bits on lavapipe) and the same outcome counts.
-#[test]
-fn gpu_rbpf_with_pseudoranges_matches_the_cpu() {
-    if gpu_or_skip().is_none() {
-        return;
-    }
-    let log = mission(false, 1);
-    let mut fcfg = FilterConfig::default();
-    fcfg.sensors.gps_mode = auvnav::filter::api::GpsMode::Pseudorange;
-    let (dp, same, total, [cs, gs]) =
-        compare_on(&log, &fcfg, particle_util::samples_with_pseudoranges, 60.0);
-    eprintln!(
-        "rbpf pseudo-ranges, 60 s: max |dp| {dp:.2e} m, {same} of {total} estimates identical; \
-         {:?}",
-        cs.sensors
-    );
-    assert!(
-        cs.counts(SensorKind::Pseudorange).accepted > 0,
-        "no epoch was used: {:?}",
-        cs.sensors
-    );
-    assert_eq!((&cs.sensors, cs.resets), (&gs.sensors, gs.resets));
-    assert!(dp <= 1e-3, "position differs by {dp:e} m");
-}
