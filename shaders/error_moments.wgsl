@@ -51,13 +51,21 @@ fn align_quaternions(@builtin(workgroup_id) wid: vec3<u32>,
     let q = em_quat(g);
     let dot = r.x * q.x + r.y * q.y + r.z * q.z + r.w * q.w;
     let sg = select(1.0, -1.0, dot < 0.0);
-    for (var c = 0u; c < params.components; c++) {
-        var v = state[c * s + g];
-        if c >= IQ && c < IQ + 4u {
-            v = sg * v;
-        }
-        rows[c * s + g] = v;
+    for (var c = 0u; c < IQ; c++) {
+        rows[c * s + g] = state[c * s + g];
     }
+    rows[IQ * s + g] = sg * q.x;
+    rows[(IQ + 1u) * s + g] = sg * q.y;
+    rows[(IQ + 2u) * s + g] = sg * q.z;
+    rows[(IQ + 3u) * s + g] = sg * q.w;
+    for (var c = IQ + 4u; c < params.components; c++) {
+        rows[c * s + g] = state[c * s + g];
+    }
+}
+
+// The mean of component c of segment seg (the aligned rows' means).
+fn em_mean(c: u32, seg: u32) -> f32 {
+    return means[c * params.dims.segments + seg];
 }
 
 @compute @workgroup_size(WG)
@@ -72,36 +80,28 @@ fn error_rows(@builtin(workgroup_id) wid: vec3<u32>,
     }
     let s = params.stride;
     let seg = g / n;
-    let nx = params.components;
-    let n_err = nx - 1u;
-    // normalized_mean
-    var m: array<f32, 16>;
-    for (var c = 0u; c < nx; c++) {
-        m[c] = means[c * segs + seg];
-    }
-    let qn = sqrt(m[IQ] * m[IQ] + m[IQ + 1u] * m[IQ + 1u] + m[IQ + 2u] * m[IQ + 2u] + m[IQ + 3u] * m[IQ + 3u]);
+    // normalized_mean's quaternion
+    let m = vec4<f32>(em_mean(IQ, seg), em_mean(IQ + 1u, seg), em_mean(IQ + 2u, seg), em_mean(IQ + 3u, seg));
+    let qn = sqrt(m.x * m.x + m.y * m.y + m.z * m.z + m.w * m.w);
     var qm: vec4<f32>;
     if qn > 0.0 && is_finite_bits(qn) {
-        qm = vec4<f32>(m[IQ] / qn, m[IQ + 1u] / qn, m[IQ + 2u] / qn, m[IQ + 3u] / qn);
+        qm = vec4<f32>(m.x / qn, m.y / qn, m.z / qn, m.w / qn);
     } else {
         qm = em_reference(seg);
     }
-    var e: array<f32, 15>;
+    // error_vector: velocity and position, attitude, then the biases
     for (var k = 0u; k < 6u; k++) {
-        e[k] = state[(IV + k) * s + g] - m[IV + k];
+        rows[k * s + g] = state[(IV + k) * s + g] - em_mean(IV + k, seg);
     }
     let d = quat_conj_mul(qm, em_quat(g));
     let sgn = select(2.0, -2.0, d.x < 0.0);
-    e[6] = sgn * d.y;
-    e[7] = sgn * d.z;
-    e[8] = sgn * d.w;
-    if n_err == 15u {
+    rows[6u * s + g] = sgn * d.y;
+    rows[7u * s + g] = sgn * d.z;
+    rows[8u * s + g] = sgn * d.w;
+    if params.components == 16u {
         for (var k = 0u; k < 3u; k++) {
-            e[9u + k] = state[(IBG + k) * s + g] - m[IBG + k];
-            e[12u + k] = state[(IBA + k) * s + g] - m[IBA + k];
+            rows[(9u + k) * s + g] = state[(IBG + k) * s + g] - em_mean(IBG + k, seg);
+            rows[(12u + k) * s + g] = state[(IBA + k) * s + g] - em_mean(IBA + k, seg);
         }
-    }
-    for (var a = 0u; a < n_err; a++) {
-        rows[a * s + g] = e[a];
     }
 }

@@ -1,15 +1,18 @@
 //! Issue 15's acceptance test for the Rao-Blackwellised filter: the GPU
-//! filter (`GpuRbpfFilter`, its prediction on the device) against the CPU
+//! filter (`GpuRbpfFilter`, its population on the device) against the CPU
 //! filter over the quick mission (case 1, GPS fixes, `--init truth`, N =
 //! 128, seed 11), both driven by the same Navigator with the estimates
 //! read at 10 Hz. Every estimate's position within SPEC's 1e-3 m of the
 //! CPU's; velocity and attitude within 1e-5 (m/s, rad). The two populations
 //! are the same bits on a driver that fuses no multiply-add (the kernels'
-//! equivalence, `tests/gpu_rbpf_kernels.rs`), and the measurement-rate
-//! stages are the CPU filter's own code on the read-back population, so
-//! on lavapipe the estimates are expected identical; the bounds leave room
-//! for a driver's rounding. Without an adapter the test fails unless
-//! `AUVNAV_SKIP_GPU=1` and `CI` is unset.
+//! equivalence, `tests/gpu_rbpf_kernels.rs`, `tests/gpu_error_moments.rs`),
+//! and the measurement-rate decisions are the CPU filter's own code, so on
+//! lavapipe the estimates are expected identical; the bounds leave room
+//! for a driver's rounding. The whole-mission test runs the adapter's
+//! default route for the moments (on lavapipe the host's, over the state
+//! read back); the 60 s tests force the hardware GPU's (on the device).
+//! Without an adapter the tests fail unless `AUVNAV_SKIP_GPU=1` and `CI`
+//! is unset.
 #![cfg(feature = "gpu")]
 
 mod particle_util;
@@ -348,6 +351,8 @@ fn traffic_within_budget(
     let mut cpu_f = ParticleFilter::new(ParticleKind::Rbpf, &pcfg, fcfg, &init, &log.meta, 3)
         .expect("cpu rbpf");
     let mut gpu_f = GpuRbpfFilter::new(&pcfg, fcfg, &init, &log.meta, 3).expect("gpu rbpf");
+    // the hardware GPU's route, whatever the adapter
+    gpu_f.set_moments_on_device(true);
     let (cpu, updates) = drive(&mut cpu_f, &all, t_end);
     let (gpu, _) = drive(&mut gpu_f, &all, t_end);
     assert_eq!(cpu.len(), gpu.len());
@@ -439,7 +444,8 @@ fn compare_on(
     };
     let cpu = ParticleFilter::new(ParticleKind::Rbpf, &pcfg, fcfg, &init, &log.meta, 9)
         .expect("cpu rbpf");
-    let gpu = GpuRbpfFilter::new(&pcfg, fcfg, &init, &log.meta, 9).expect("gpu rbpf");
+    let mut gpu = GpuRbpfFilter::new(&pcfg, fcfg, &init, &log.meta, 9).expect("gpu rbpf");
+    gpu.set_moments_on_device(true);
     let (a, sa) = run(Box::new(cpu));
     let (b, sb) = run(Box::new(gpu));
     assert_eq!(a.len(), b.len(), "estimate counts");
@@ -503,4 +509,3 @@ fn gpu_rbpf_rejections_and_resets_match_the_cpu() {
     );
     assert!(dp <= 1e-3, "position differs by {dp:e} m");
 }
-

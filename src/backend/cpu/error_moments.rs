@@ -9,12 +9,12 @@
 //! 1. [`align_quaternions`]: each particle's state with its quaternion
 //!    sign-aligned to the reference particle's (the heaviest, chosen on
 //!    the host from the weights);
-//! 2. their weighted means ([`reduce::weighted_means_rows`]);
+//! 2. their weighted means ([`super::reduce::weighted_means_rows`]);
 //! 3. [`error_rows`]: each particle's error vector about that mean, its
 //!    quaternion normalised ([`normalized_mean`]; the reference's when the
 //!    norm is not positive and finite);
 //! 4. the weighted covariance of the error rows about zero
-//!    ([`reduce::weighted_cov_rows`]; `e - 0 = e`, so the products are
+//!    ([`super::reduce::weighted_cov_rows`]; `e - 0 = e`, so the products are
 //!    `(w e_a) e_b`).
 //!
 //! It is `estimate::weighted_moments`'s arithmetic per particle, with the

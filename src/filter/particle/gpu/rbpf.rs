@@ -19,7 +19,8 @@
 //! by `reduce.wgsl`), so the population stays on the device and the host
 //! sees N-word vectors (log-weights, weights, NIS, likelihoods, ancestors)
 //! and the moments' 141 words ([`DeviceStages`]'s module docs say what
-//! moves when).
+//! moves when; on a software adapter the moments are reduced on the host
+//! by default, [`GpuRbpfFilter::set_moments_on_device`]).
 //!
 //! Same Philox streams and step counters as the CPU filter (the host's
 //! [`ParticleCore`] numbers the IMU steps, the kernels draw them), and the
@@ -160,6 +161,13 @@ impl GpuRbpfFilter {
 
     fn locked(&self) -> std::sync::MutexGuard<'_, Inner> {
         self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Where the population's moments are reduced (see
+    /// [`DeviceStages::set_moments_on_device`]; on by default on a
+    /// hardware GPU, off on a software adapter).
+    pub fn set_moments_on_device(&mut self, on: bool) {
+        self.inner().dev.set_moments_on_device(on);
     }
 
     /// The words moved between host and device and the round trips so far

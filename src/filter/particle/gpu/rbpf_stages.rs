@@ -17,7 +17,10 @@
 //!   error-space moments (`gpu::error_moments`, twin of
 //!   `cpu::error_moments`: the Liu-West kernel's constants and the
 //!   estimate take its 141 words, and the estimate's reference move its
-//!   mean position); it comes to the host (16 words a particle) only when
+//!   mean position; on a software adapter they are reduced on the host
+//!   by default instead, over the state read back, see
+//!   [`DeviceStages::set_moments_on_device`]); it comes to the host (16
+//!   words a particle) only when
 //!   the host reads it otherwise (the GPS glitch test on a rejected fix,
 //!   an estimate's reference move with an earlier one pending, a
 //!   snapshot) or edits it (a reset), and an edit goes back before the
@@ -100,10 +103,13 @@ pub struct DeviceStages {
     kf_means: WeightedMeans,
     /// The population's error-space moments under `weights`.
     moments: ErrorMoments,
+    /// Whether [`Self::set_moments_on_device`] is on.
+    moments_on_device: bool,
     /// Read-back staging on the device: the gate's NIS and likelihoods
     /// (2 N), or the moments' words (weight sum, reference quaternion,
     /// means, error covariance; with an estimate the Kalman covariances'
-    /// mean: 5 + 16 + 120 + 45).
+    /// mean: 5 + 16 + 120 + 45), or on the host route the Kalman words and
+    /// the state (46 + 16 N).
     out: GpuBuffer,
     state_spare: GpuBuffer,
     speculation: Option<Speculation>,
@@ -161,7 +167,9 @@ impl DeviceStages {
         let (m, pairs) = moments.words();
         let out = ctx.storage(
             "rbpf read-back",
-            (2 * words).max(u64::from(5 + m + pairs) + NSYM as u64),
+            (2 * words)
+                .max(u64::from(5 + m + pairs) + NSYM as u64)
+                .max(NSYM as u64 + 1 + words * u64::from(RBPF_COMPONENTS)),
         )?;
         let state_spare = ctx.storage(
             "rbpf state (before the update)",
@@ -203,6 +211,7 @@ impl DeviceStages {
             wsum,
             kf_means,
             moments,
+            moments_on_device: !ctx.adapter_info().software,
             out,
             state_spare,
             speculation: None,
@@ -336,6 +345,9 @@ impl DeviceStages {
         kalman: bool,
     ) -> Result<(Moments, Option<[f32; NSYM]>)> {
         self.push(core)?;
+        if !self.moments_on_device {
+            return self.read_moments_on_host(core, kalman);
+        }
         self.traffic.write(self.ctx, &self.weights, &core.w)?;
         let best = argmax(&core.w);
         self.traffic
@@ -393,6 +405,67 @@ impl DeviceStages {
         let kalman_mean =
             kalman.then(|| weighted_mean_from(&out[..1], || out[kf_at..kf_at + NSYM].to_vec()));
         Ok((moments, kalman_mean))
+    }
+
+    /// `read_moments` with the moments reduced on the host
+    /// ([`ParticleCore::error_moments`], the same bits): the state rows
+    /// come back (16 N words, unless the host's are current) with, for an
+    /// estimate, the Kalman covariances' weighted mean, in one round trip.
+    fn read_moments_on_host(
+        &mut self,
+        core: &mut ParticleCore,
+        kalman: bool,
+    ) -> Result<(Moments, Option<[f32; NSYM]>)> {
+        let pull = !self.state_at.host_current;
+        let mut rec = self.ctx.recorder();
+        let mut words = 0usize;
+        if kalman {
+            self.traffic.write(self.ctx, &self.weights, &core.w)?;
+            self.wsum.record(self.ctx, self.k, &mut rec)?;
+            self.kf_means.record(self.ctx, self.k, &mut rec)?;
+            let bytes = 4 * NSYM as u64;
+            self.ctx
+                .copy(&mut rec, self.kf_means.means(), 0, &self.out, 0, bytes)?;
+            let wsum = self.wsum.result_or(&self.weights);
+            self.ctx.copy(&mut rec, wsum, 0, &self.out, bytes, 4)?;
+            words = NSYM + 1;
+        }
+        let head = words;
+        if pull {
+            let state_bytes = self.state.bytes();
+            self.ctx.copy(
+                &mut rec,
+                &self.state,
+                0,
+                &self.out,
+                4 * head as u64,
+                state_bytes,
+            )?;
+            words += self.len() * RBPF_COMPONENTS as usize;
+        }
+        if words == 0 {
+            return Ok((core.error_moments(), None));
+        }
+        let out: Vec<f32> = self.traffic.read(self.ctx, rec, &self.out, words)?;
+        if pull {
+            self.state_read_back(core, &out[head..]);
+        }
+        let kalman_mean =
+            kalman.then(|| weighted_mean_from(&out[NSYM..NSYM + 1], || out[..NSYM].to_vec()));
+        Ok((core.error_moments(), kalman_mean))
+    }
+
+    /// Where the population's moments are reduced: on the device (the
+    /// default on a hardware GPU: 141 words come back instead of the 16 N
+    /// state words) or on the host over the state read back (the default
+    /// on a software adapter, whose device memory is host memory, so the
+    /// read-back is a copy, and whose workgroup barriers make the
+    /// reduction's kernels slow: measured on lavapipe at N = 1000, 5-8 ms a
+    /// reduction on the device against a fraction of a millisecond for the
+    /// read-back and the host's). The same bits either way where the
+    /// kernels round as their twins (lavapipe).
+    pub fn set_moments_on_device(&mut self, on: bool) {
+        self.moments_on_device = on;
     }
 
     /// What an estimate needs from the device, in one round trip: the

@@ -1,6 +1,6 @@
 //! What moves between the host and a device-resident population: the
 //! words and round trips counted ([`Traffic`]) and where the freshest copy
-//! of a store is ([`Mirror`]), for [`super::rbpf_stages::DeviceStages`].
+//! of a store is (`Mirror`), for [`super::rbpf_stages::DeviceStages`].
 
 use crate::backend::gpu::context::{GpuBuffer, GpuContext, Recorder};
 use crate::Result;
