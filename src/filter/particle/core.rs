@@ -291,6 +291,18 @@ impl ParticleCore {
         self.deferred.is_some()
     }
 
+    /// Marks the population as a device's (the IMU steps queued for it,
+    /// [`Self::deferred`]) and releases the host's spare stores, the
+    /// gather's targets, which a device's resampling never uses (16 + 45
+    /// words a particle for the Rao-Blackwellised filter).
+    pub fn move_to_device(&mut self) {
+        self.deferred = Some(Vec::new());
+        self.spare = Particles::zeros(self.p.model(), 0);
+        if let Some((_, spare)) = self.kf.as_mut() {
+            *spare = KfStore::filled(0, &[0.0; crate::backend::cpu::kf::NSYM]);
+        }
+    }
+
     /// The next step counter value.
     pub fn next_step(&mut self) -> u32 {
         self.step = self.step.wrapping_add(1);

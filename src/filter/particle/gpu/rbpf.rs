@@ -130,7 +130,7 @@ impl GpuRbpfFilter {
         seed: u64,
     ) -> Result<GpuRbpfFilter> {
         let mut cpu = ParticleFilter::new(ParticleKind::Rbpf, pcfg, fcfg, init, meta, seed)?;
-        cpu.core_mut().deferred = Some(Vec::new());
+        cpu.core_mut().move_to_device();
         let (ctx, k) = Kernels::shared()?;
         let n = u32::try_from(pcfg.particles)
             .map_err(|_| Error::param("particles", "more than 2^32 - 1 particles"))?;
@@ -270,7 +270,7 @@ impl Filter for GpuRbpfFilter {
         self.with_cpu(|i| {
             i.flush()?;
             i.cpu.restore(&cpu_kind)?;
-            i.core().deferred = Some(Vec::new());
+            i.core().move_to_device();
             i.dev.host_replaced();
             Ok(())
         })
