@@ -45,7 +45,7 @@ CI=true timeout 150 cargo test --release --locked \
     --test compare_gpu_cpu --test gpu_equivalence_mission --test gpu_shaders \
     --test gpu_weight --test gpu_stage_debug --test gpu_batch_runs \
     --test gpu_submissions --test gpu_limits --test gpu_context \
-    --test gpu_rbpf_kernels --test gpu_rbpf_mission \
+    --test gpu_rbpf_kernels --test gpu_error_moments --test gpu_rbpf_mission \
     > "$dest/equivalence.log" 2>&1
 say "equivalence tests: exit $? ($(grep -c '^test .* ok$' "$dest/equivalence.log") ok, $(grep -c 'FAILED' "$dest/equivalence.log") FAILED lines)"
 
