@@ -22,7 +22,7 @@
 //! f32 rounding (tested). The Rao-Blackwellised filter uses this one on
 //! both backends (its estimate and its Liu-West kernel's constants).
 
-use super::estimate::{quat_conj_mul, Moments};
+use super::estimate::{normalize_mean_quaternion, quat_conj_mul, Moments};
 use super::reduce::{segmented_sum, weighted_cov_rows, weighted_means_rows};
 use super::store::Particles;
 use crate::particles::state::{IBA, IBG, IQ, IV};
@@ -64,16 +64,7 @@ pub fn normalized_mean(means: &[f32], segments: usize, seg: usize, q_ref: [f32; 
     for (c, x) in m.iter_mut().enumerate().take(nx) {
         *x = means[c * segments + seg];
     }
-    let qn =
-        (m[IQ] * m[IQ] + m[IQ + 1] * m[IQ + 1] + m[IQ + 2] * m[IQ + 2] + m[IQ + 3] * m[IQ + 3])
-            .sqrt();
-    if qn > 0.0 && qn.is_finite() {
-        for k in 0..4 {
-            m[IQ + k] /= qn;
-        }
-    } else {
-        m[IQ..IQ + 4].copy_from_slice(&q_ref);
-    }
+    normalize_mean_quaternion(&mut m, q_ref);
     m
 }
 

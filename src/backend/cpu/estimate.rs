@@ -212,6 +212,24 @@ pub fn error_vector(s: &State, mean: &State, n_err: usize) -> [f32; 15] {
     e
 }
 
+/// The quaternion of a weighted mean state `mean` (the weighted sum of the
+/// sign-aligned quaternions) normalised, or set to `q_ref` where its norm
+/// is not positive and finite.
+pub fn normalize_mean_quaternion(mean: &mut State, q_ref: [f32; 4]) {
+    let qn = (mean[IQ] * mean[IQ]
+        + mean[IQ + 1] * mean[IQ + 1]
+        + mean[IQ + 2] * mean[IQ + 2]
+        + mean[IQ + 3] * mean[IQ + 3])
+        .sqrt();
+    if qn > 0.0 && qn.is_finite() {
+        for k in 0..4 {
+            mean[IQ + k] /= qn;
+        }
+    } else {
+        mean[IQ..IQ + 4].copy_from_slice(&q_ref);
+    }
+}
+
 /// Weighted mean and covariance of the population with (not necessarily
 /// normalised) weights `w`, quaternions sign-aligned with `q_ref` before
 /// averaging. Two passes (mean, then centred second moments), each a fused
@@ -254,18 +272,7 @@ pub fn weighted_moments(p: &Particles, w: &[f32], q_ref: [f32; 4]) -> Moments {
     for c in 0..nx {
         mean[c] = s1[1 + c] / sum_w;
     }
-    let qn = (mean[IQ] * mean[IQ]
-        + mean[IQ + 1] * mean[IQ + 1]
-        + mean[IQ + 2] * mean[IQ + 2]
-        + mean[IQ + 3] * mean[IQ + 3])
-        .sqrt();
-    if qn > 0.0 && qn.is_finite() {
-        for k in 0..4 {
-            mean[IQ + k] /= qn;
-        }
-    } else {
-        mean[IQ..IQ + 4].copy_from_slice(&q_ref);
-    }
+    normalize_mean_quaternion(&mut mean, q_ref);
     // pass 2: centred second moments, upper triangle a <= b
     let m = n_err * (n_err + 1) / 2;
     let s2 = tree_sum_many(n, m, |start, len, rows| {
