@@ -22,10 +22,10 @@
 //! f32 rounding (tested). The Rao-Blackwellised filter uses this one on
 //! both backends (its estimate and its Liu-West kernel's constants).
 
-use super::estimate::{normalize_mean_quaternion, quat_conj_mul, Moments};
+use super::estimate::{error_vector, normalize_mean_quaternion, Moments};
 use super::reduce::{segmented_sum, weighted_cov_rows, weighted_means_rows};
 use super::store::Particles;
-use crate::particles::state::{IBA, IBG, IQ, IV};
+use crate::particles::state::IQ;
 
 /// The quaternion of particle `g` in component rows `rows`.
 fn quat_at(rows: &[&[f32]], g: usize) -> [f32; 4] {
@@ -85,22 +85,11 @@ pub fn error_rows(rows: &[&[f32]], reference: &[u32], means: &[f32], seg_len: us
         .collect();
     for g in 0..stride {
         let m = &mean_of[g / seg_len.max(1)];
-        let mut e = [0.0f32; 15];
-        for (k, x) in e.iter_mut().enumerate().take(6) {
-            *x = rows[IV + k][g] - m[IV + k];
+        let mut st = [0.0f32; 16];
+        for (c, row) in rows.iter().enumerate() {
+            st[c] = row[g];
         }
-        let qm = [m[IQ], m[IQ + 1], m[IQ + 2], m[IQ + 3]];
-        let d = quat_conj_mul(&qm, &quat_at(rows, g));
-        let sgn = if d[0] < 0.0 { -2.0 } else { 2.0 };
-        e[6] = sgn * d[1];
-        e[7] = sgn * d[2];
-        e[8] = sgn * d[3];
-        if n_err == 15 {
-            for k in 0..3 {
-                e[9 + k] = rows[IBG + k][g] - m[IBG + k];
-                e[12 + k] = rows[IBA + k][g] - m[IBA + k];
-            }
-        }
+        let e = error_vector(&st, m, n_err);
         for (a, x) in e.iter().enumerate().take(n_err) {
             out[a * stride + g] = *x;
         }
@@ -169,7 +158,7 @@ pub fn error_moments(p: &Particles, w: &[f32], reference: usize) -> Moments {
 mod tests {
     use super::*;
     use crate::backend::cpu::estimate::weighted_moments;
-    use crate::particles::state::{StateModel, IP};
+    use crate::particles::state::{StateModel, IBA, IBG, IP, IV};
 
     /// A population of `n` 16-state particles spread about a mean with
     /// some quaternions sign-flipped.

@@ -534,12 +534,6 @@ impl DeviceStages {
         self.cov_at.device_wrote();
         Ok(())
     }
-
-    /// `obs` in the kernel's form, or `None` for a pseudo-range epoch of
-    /// more satellites than the kernel holds (updated on the host).
-    fn rows(obs: &RbpfObs) -> Result<Option<RbpfMeasurement>> {
-        RbpfMeasurement::from_obs(obs)
-    }
 }
 
 impl RbpfStages for DeviceStages {
@@ -550,7 +544,7 @@ impl RbpfStages for DeviceStages {
     /// only adds the likelihoods, and any other stage first puts the
     /// population back (the gate rejected it).
     fn min_nis(&mut self, core: &mut ParticleCore, obs: &RbpfObs) -> Result<f32> {
-        let Some(rows) = Self::rows(obs)? else {
+        let Some(rows) = RbpfMeasurement::from_obs(obs)? else {
             self.edit_on_host(core)?;
             return HostStages.min_nis(core, obs);
         };
@@ -568,7 +562,7 @@ impl RbpfStages for DeviceStages {
     }
 
     fn kalman_update(&mut self, core: &mut ParticleCore, obs: &RbpfObs) -> Result<()> {
-        let Some(rows) = Self::rows(obs)? else {
+        let Some(rows) = RbpfMeasurement::from_obs(obs)? else {
             self.edit_on_host(core)?;
             return HostStages.kalman_update(core, obs);
         };
